@@ -1,0 +1,1 @@
+//! The environment catalogue and divisions (data in `assets/catalogue/`).

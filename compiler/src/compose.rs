@@ -1,0 +1,1 @@
+//! Composition: agent + task + ground, objects and goal markers -> environment scene.

@@ -1,0 +1,1 @@
+//! The morphology-task graph (MTG) schema of an environment.

@@ -1,0 +1,632 @@
+//! The scene IR: the single description of a world that every other artefact
+//! (MJCF, URDF, MTG, `sim::Model`) is derived from.
+//!
+//! The IR is MJCF after default classes, `childclass`, `compiler angle`,
+//! `eulerseq`, `autolimits` and every orientation form have been resolved:
+//! angles are radians, orientations are unit quaternions (w, x, y, z), and every
+//! attribute MuJoCo would otherwise default is stored explicitly. Geometric
+//! conveniences that MuJoCo compiles itself (`fromto`) are kept as written so
+//! that writing a scene and reading it back gives the same scene.
+//!
+//! Derived physical quantities (body mass and inertia from geoms, `qpos0`)
+//! are not stored here; `crate::compiled` computes them as MuJoCo's compiler does.
+
+use serde::{Deserialize, Serialize};
+
+use crate::task::Task;
+
+/// A 3-vector (MuJoCo's `mjtNum[3]`).
+pub type Vec3 = [f64; 3];
+/// A unit quaternion, MuJoCo order: w, x, y, z.
+pub type Quat = [f64; 4];
+
+/// The identity rotation.
+pub const QUAT_IDENTITY: Quat = [1.0, 0.0, 0.0, 0.0];
+
+/// One world: bodies, actuators, contact rules, options and (optionally) a task.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// `<mujoco model=...>`.
+    pub model: String,
+    /// Compiler settings that change compiled physics.
+    pub compiler: CompilerSettings,
+    /// `<option>` and its `<flag>`.
+    pub option: SimOptions,
+    /// `<size>` memory hints (no physical meaning; kept so re-emission is faithful).
+    pub size: SizeSettings,
+    /// Bodies in MuJoCo's depth-first order. Index 0 is always the world body;
+    /// every other body's `parent` is a smaller index.
+    pub bodies: Vec<Body>,
+    /// Actuators in model order (the action vector order).
+    pub actuators: Vec<Actuator>,
+    /// `<contact><exclude body1 body2>`: body-name pairs that never collide.
+    pub excludes: Vec<Exclude>,
+    /// `<contact><pair>`: explicit geom pairs.
+    pub pairs: Vec<ContactPair>,
+    /// The task, when this scene is an environment (procedural or unimal).
+    pub task: Option<Task>,
+}
+
+/// `<compiler>` attributes that affect the compiled model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CompilerSettings {
+    /// `inertiafromgeom`: whether body inertia comes from geoms.
+    pub inertiafromgeom: InertiaFromGeom,
+    /// `boundmass`: lower bound on body mass (0 = off).
+    pub boundmass: f64,
+    /// `boundinertia`: lower bound on principal inertia (0 = off).
+    pub boundinertia: f64,
+    /// `settotalmass`: rescale all masses to this total (-1 = off).
+    pub settotalmass: f64,
+    /// `balanceinertia`: adjust inertias violating the triangle inequality.
+    pub balanceinertia: bool,
+}
+
+impl Default for CompilerSettings {
+    fn default() -> Self {
+        Self { inertiafromgeom: InertiaFromGeom::Auto, boundmass: 0.0, boundinertia: 0.0, settotalmass: -1.0, balanceinertia: false }
+    }
+}
+
+/// `compiler inertiafromgeom`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InertiaFromGeom {
+    /// Use geoms only for bodies without an explicit `<inertial>`.
+    Auto,
+    /// Always use geoms, overriding `<inertial>`.
+    True,
+    /// Never use geoms; bodies without `<inertial>` are massless.
+    False,
+}
+
+/// `<option>`; field names and defaults are MuJoCo's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimOptions {
+    pub timestep: f64,
+    pub gravity: Vec3,
+    pub wind: Vec3,
+    pub magnetic: Vec3,
+    pub density: f64,
+    pub viscosity: f64,
+    pub impratio: f64,
+    pub tolerance: f64,
+    pub ls_tolerance: f64,
+    pub noslip_tolerance: f64,
+    pub ccd_tolerance: f64,
+    pub integrator: Integrator,
+    pub cone: Cone,
+    pub jacobian: Jacobian,
+    pub solver: Solver,
+    pub iterations: u32,
+    pub ls_iterations: u32,
+    pub noslip_iterations: u32,
+    pub ccd_iterations: u32,
+    /// `o_margin`, `o_solref`, `o_solimp` (used only with the `override` flag).
+    pub o_margin: f64,
+    pub o_solref: [f64; 2],
+    pub o_solimp: [f64; 5],
+    pub o_friction: [f64; 5],
+    /// `<flag>`: pipeline stages, each enabled (true) or disabled (false).
+    pub flags: Flags,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            timestep: 0.002,
+            gravity: [0.0, 0.0, -9.81],
+            wind: [0.0; 3],
+            magnetic: [0.0, -0.5, 0.0],
+            density: 0.0,
+            viscosity: 0.0,
+            impratio: 1.0,
+            tolerance: 1e-8,
+            ls_tolerance: 0.01,
+            noslip_tolerance: 1e-6,
+            ccd_tolerance: 1e-6,
+            integrator: Integrator::Euler,
+            cone: Cone::Pyramidal,
+            jacobian: Jacobian::Auto,
+            solver: Solver::Newton,
+            iterations: 100,
+            ls_iterations: 50,
+            noslip_iterations: 0,
+            ccd_iterations: 50,
+            o_margin: 0.0,
+            o_solref: [0.02, 1.0],
+            o_solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
+            o_friction: [1.0, 1.0, 0.005, 0.0001, 0.0001],
+            flags: Flags::default(),
+        }
+    }
+}
+
+/// `<option><flag>`. Each field is the flag's value: `true` = "enable".
+/// Defaults are MuJoCo's (all pipeline stages on; `override`, `energy`,
+/// `fwdinv`, `invdiscrete`, `multiccd`, `island` off).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Flags {
+    pub constraint: bool,
+    pub equality: bool,
+    pub frictionloss: bool,
+    pub limit: bool,
+    pub contact: bool,
+    pub spring: bool,
+    pub damper: bool,
+    pub gravity: bool,
+    pub clampctrl: bool,
+    pub warmstart: bool,
+    pub filterparent: bool,
+    pub actuation: bool,
+    pub refsafe: bool,
+    pub sensor: bool,
+    pub midphase: bool,
+    pub eulerdamp: bool,
+    pub autoreset: bool,
+    pub nativeccd: bool,
+    pub island: bool,
+    pub override_: bool,
+    pub energy: bool,
+    pub fwdinv: bool,
+    pub invdiscrete: bool,
+    pub multiccd: bool,
+}
+
+impl Default for Flags {
+    fn default() -> Self {
+        Self {
+            constraint: true,
+            equality: true,
+            frictionloss: true,
+            limit: true,
+            contact: true,
+            spring: true,
+            damper: true,
+            gravity: true,
+            clampctrl: true,
+            warmstart: true,
+            filterparent: true,
+            actuation: true,
+            refsafe: true,
+            sensor: true,
+            midphase: true,
+            eulerdamp: true,
+            autoreset: true,
+            nativeccd: true,
+            island: false,
+            override_: false,
+            energy: false,
+            fwdinv: false,
+            invdiscrete: false,
+            multiccd: false,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Integrator {
+    Euler,
+    RK4,
+    Implicit,
+    ImplicitFast,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Cone {
+    Pyramidal,
+    Elliptic,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Jacobian {
+    Dense,
+    Sparse,
+    Auto,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Solver {
+    PGS,
+    CG,
+    Newton,
+}
+
+/// `<size>`: memory hints only. `None` = not written.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SizeSettings {
+    pub njmax: Option<i64>,
+    pub nconmax: Option<i64>,
+    pub nstack: Option<i64>,
+    pub memory: Option<String>,
+}
+
+/// One body. The world body (index 0) has no joints and no inertial.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Body {
+    pub name: String,
+    /// Index of the parent body in `Scene::bodies` (the world's parent is 0).
+    pub parent: usize,
+    /// Frame position in the parent frame.
+    pub pos: Vec3,
+    /// Frame orientation in the parent frame.
+    pub quat: Quat,
+    /// A mocap body: fixed to the world, moved by `mocap_pos`/`mocap_quat`.
+    pub mocap: bool,
+    /// Explicit `<inertial>`; `None` means "infer from geoms" (see `CompilerSettings`).
+    pub inertial: Option<Inertial>,
+    /// Joints in declaration order (several joints on one body compose in order).
+    pub joints: Vec<Joint>,
+    pub geoms: Vec<Geom>,
+    pub sites: Vec<Site>,
+}
+
+impl Body {
+    /// The world body.
+    pub fn world() -> Self {
+        Self::new("world", 0)
+    }
+
+    /// A body at its parent's origin with no joints, geoms or sites.
+    pub fn new(name: impl Into<String>, parent: usize) -> Self {
+        Self {
+            name: name.into(),
+            parent,
+            pos: [0.0; 3],
+            quat: QUAT_IDENTITY,
+            mocap: false,
+            inertial: None,
+            joints: Vec::new(),
+            geoms: Vec::new(),
+            sites: Vec::new(),
+        }
+    }
+}
+
+/// `<inertial>` with the inertia in principal axes (`fullinertia` is
+/// diagonalised by the reader, as MuJoCo does).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Inertial {
+    pub pos: Vec3,
+    pub quat: Quat,
+    pub mass: f64,
+    pub diaginertia: Vec3,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointType {
+    Free,
+    Ball,
+    Slide,
+    Hinge,
+}
+
+impl JointType {
+    /// Number of position coordinates (MuJoCo's nq per joint).
+    pub fn nq(self) -> usize {
+        match self {
+            JointType::Free => 7,
+            JointType::Ball => 4,
+            JointType::Slide | JointType::Hinge => 1,
+        }
+    }
+    /// Number of degrees of freedom (MuJoCo's nv per joint).
+    pub fn nv(self) -> usize {
+        match self {
+            JointType::Free => 6,
+            JointType::Ball => 3,
+            JointType::Slide | JointType::Hinge => 1,
+        }
+    }
+}
+
+/// One joint; angles (range, ref, springref of hinges and balls) are radians.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Joint {
+    pub name: String,
+    pub kind: JointType,
+    /// Anchor in the body frame.
+    pub pos: Vec3,
+    /// Axis in the body frame (unit length after reading).
+    pub axis: Vec3,
+    pub limited: bool,
+    pub range: [f64; 2],
+    /// `ref`: the joint value at which the body is in its model pose (qpos0).
+    pub ref_: f64,
+    pub springref: f64,
+    pub stiffness: f64,
+    pub damping: f64,
+    pub armature: f64,
+    pub frictionloss: f64,
+    pub margin: f64,
+    pub solreflimit: [f64; 2],
+    pub solimplimit: [f64; 5],
+    pub solreffriction: [f64; 2],
+    pub solimpfriction: [f64; 5],
+}
+
+impl Joint {
+    /// A joint of `kind` with MuJoCo's defaults.
+    pub fn new(name: impl Into<String>, kind: JointType) -> Self {
+        Self {
+            name: name.into(),
+            kind,
+            pos: [0.0; 3],
+            axis: [0.0, 0.0, 1.0],
+            limited: false,
+            range: [0.0, 0.0],
+            ref_: 0.0,
+            springref: 0.0,
+            stiffness: 0.0,
+            damping: 0.0,
+            armature: 0.0,
+            frictionloss: 0.0,
+            margin: 0.0,
+            solreflimit: DEFAULT_SOLREF,
+            solimplimit: DEFAULT_SOLIMP,
+            solreffriction: DEFAULT_SOLREF,
+            solimpfriction: DEFAULT_SOLIMP,
+        }
+    }
+}
+
+/// MuJoCo's default `solref`.
+pub const DEFAULT_SOLREF: [f64; 2] = [0.02, 1.0];
+/// MuJoCo's default `solimp`.
+pub const DEFAULT_SOLIMP: [f64; 5] = [0.9, 0.95, 0.001, 0.5, 2.0];
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GeomType {
+    Plane,
+    Sphere,
+    Capsule,
+    Ellipsoid,
+    Cylinder,
+    Box,
+}
+
+impl GeomType {
+    /// The MJCF keyword.
+    pub fn keyword(self) -> &'static str {
+        match self {
+            GeomType::Plane => "plane",
+            GeomType::Sphere => "sphere",
+            GeomType::Capsule => "capsule",
+            GeomType::Ellipsoid => "ellipsoid",
+            GeomType::Cylinder => "cylinder",
+            GeomType::Box => "box",
+        }
+    }
+}
+
+/// One geom. `size` has MuJoCo's meaning per type (radius, half-length, half-sizes).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Geom {
+    /// Empty when unnamed.
+    pub name: String,
+    pub kind: GeomType,
+    pub size: Vec3,
+    pub pos: Vec3,
+    pub quat: Quat,
+    /// As written: when set, MuJoCo derives pos, quat and the length from it
+    /// and `pos`/`quat` above are ignored (capsule, cylinder, box, ellipsoid).
+    pub fromto: Option<[f64; 6]>,
+    pub friction: Vec3,
+    pub condim: u32,
+    pub contype: u32,
+    pub conaffinity: u32,
+    pub priority: i32,
+    pub solmix: f64,
+    pub solref: [f64; 2],
+    pub solimp: [f64; 5],
+    pub margin: f64,
+    pub gap: f64,
+    /// Explicit mass (overrides density) or `None`.
+    pub mass: Option<f64>,
+    pub density: f64,
+    pub group: i32,
+    /// Visual only.
+    pub rgba: [f64; 4],
+}
+
+impl Geom {
+    /// A geom of `kind` and `size` with MuJoCo's defaults.
+    pub fn new(kind: GeomType, size: Vec3) -> Self {
+        Self {
+            name: String::new(),
+            kind,
+            size,
+            pos: [0.0; 3],
+            quat: QUAT_IDENTITY,
+            fromto: None,
+            friction: [1.0, 0.005, 0.0001],
+            condim: 3,
+            contype: 1,
+            conaffinity: 1,
+            priority: 0,
+            solmix: 1.0,
+            solref: DEFAULT_SOLREF,
+            solimp: DEFAULT_SOLIMP,
+            margin: 0.0,
+            gap: 0.0,
+            mass: None,
+            density: 1000.0,
+            group: 0,
+            rgba: [0.5, 0.5, 0.5, 1.0],
+        }
+    }
+}
+
+/// A site: a frame of interest with no physics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Site {
+    pub name: String,
+    pub kind: GeomType,
+    pub size: Vec3,
+    pub pos: Vec3,
+    pub quat: Quat,
+    pub fromto: Option<[f64; 6]>,
+    pub group: i32,
+    pub rgba: [f64; 4],
+}
+
+impl Site {
+    pub fn new(name: impl Into<String>) -> Self {
+        Self {
+            name: name.into(),
+            kind: GeomType::Sphere,
+            size: [0.005, 0.005, 0.005],
+            pos: [0.0; 3],
+            quat: QUAT_IDENTITY,
+            fromto: None,
+            group: 0,
+            rgba: [0.5, 0.5, 0.5, 1.0],
+        }
+    }
+}
+
+/// Actuator dynamics type (`dyntype`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DynType {
+    None,
+    Integrator,
+    Filter,
+    FilterExact,
+}
+
+/// Actuator gain type (`gaintype`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GainType {
+    Fixed,
+    Affine,
+}
+
+/// Actuator bias type (`biastype`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BiasType {
+    None,
+    Affine,
+}
+
+/// An actuator with a joint transmission, in MuJoCo's `<general>` form:
+/// `<motor>` and `<position>` are shortcuts the reader expands into these
+/// parameters, exactly as MuJoCo does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Actuator {
+    pub name: String,
+    /// The joint this actuator drives.
+    pub joint: String,
+    pub gear: [f64; 6],
+    pub ctrllimited: bool,
+    pub ctrlrange: [f64; 2],
+    pub forcelimited: bool,
+    pub forcerange: [f64; 2],
+    pub actlimited: bool,
+    pub actrange: [f64; 2],
+    pub dyntype: DynType,
+    pub gaintype: GainType,
+    pub biastype: BiasType,
+    pub dynprm: [f64; 10],
+    pub gainprm: [f64; 10],
+    pub biasprm: [f64; 10],
+}
+
+impl Actuator {
+    /// A `<motor>`: force = gear * ctrl.
+    pub fn motor(name: impl Into<String>, joint: impl Into<String>, gear: f64) -> Self {
+        let mut gainprm = [0.0; 10];
+        gainprm[0] = 1.0;
+        let mut dynprm = [0.0; 10];
+        dynprm[0] = 1.0;
+        Self {
+            name: name.into(),
+            joint: joint.into(),
+            gear: [gear, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ctrllimited: false,
+            ctrlrange: [0.0, 0.0],
+            forcelimited: false,
+            forcerange: [0.0, 0.0],
+            actlimited: false,
+            actrange: [0.0, 0.0],
+            dyntype: DynType::None,
+            gaintype: GainType::Fixed,
+            biastype: BiasType::None,
+            dynprm,
+            gainprm,
+            biasprm: [0.0; 10],
+        }
+    }
+}
+
+/// `<contact><exclude>`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Exclude {
+    pub name: String,
+    pub body1: String,
+    pub body2: String,
+}
+
+/// `<contact><pair>`: an explicit geom pair with its own contact parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContactPair {
+    pub name: String,
+    pub geom1: String,
+    pub geom2: String,
+    pub condim: u32,
+    pub friction: [f64; 5],
+    pub solref: [f64; 2],
+    pub solreffriction: [f64; 2],
+    pub solimp: [f64; 5],
+    pub margin: f64,
+    pub gap: f64,
+}
+
+impl Scene {
+    /// An empty scene: the world body only, MuJoCo's default options.
+    pub fn new(model: impl Into<String>) -> Self {
+        Self {
+            model: model.into(),
+            compiler: CompilerSettings::default(),
+            option: SimOptions::default(),
+            size: SizeSettings::default(),
+            bodies: vec![Body::world()],
+            actuators: Vec::new(),
+            excludes: Vec::new(),
+            pairs: Vec::new(),
+            task: None,
+        }
+    }
+
+    /// Index of the body called `name`.
+    pub fn body_index(&self, name: &str) -> Option<usize> {
+        self.bodies.iter().position(|b| b.name == name)
+    }
+
+    /// Appends `body` and returns its index. Keeps MuJoCo's depth-first order
+    /// only if callers add each body right after its parent's subtree so far.
+    pub fn push_body(&mut self, body: Body) -> usize {
+        assert!(body.parent < self.bodies.len(), "parent must be added before its children");
+        self.bodies.push(body);
+        self.bodies.len() - 1
+    }
+
+    /// Children of body `i`, in order.
+    pub fn children(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
+        self.bodies.iter().enumerate().skip(1).filter(move |(_, b)| b.parent == i).map(|(j, _)| j)
+    }
+
+    /// All joints in model order (MuJoCo's jnt order: body order, then declaration order).
+    pub fn joints(&self) -> impl Iterator<Item = (usize, &Joint)> + '_ {
+        self.bodies.iter().enumerate().flat_map(|(i, b)| b.joints.iter().map(move |j| (i, j)))
+    }
+
+    /// All geoms in model order with their body index.
+    pub fn geoms(&self) -> impl Iterator<Item = (usize, &Geom)> + '_ {
+        self.bodies.iter().enumerate().flat_map(|(i, b)| b.geoms.iter().map(move |g| (i, g)))
+    }
+}

@@ -1,0 +1,1 @@
+//! URDF of an environment's agent.
