@@ -1,0 +1,1 @@
+//! mxt-sim: MuJoCo-compatible dynamics.
