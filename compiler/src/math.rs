@@ -115,11 +115,7 @@ pub fn mat_to_quat(m: Mat3) -> Quat {
 }
 
 pub fn mat_vec(m: Mat3, v: Vec3) -> Vec3 {
-    [
-        m[0] * v[0] + m[1] * v[1] + m[2] * v[2],
-        m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
-        m[6] * v[0] + m[7] * v[1] + m[8] * v[2],
-    ]
+    [m[0] * v[0] + m[1] * v[1] + m[2] * v[2], m[3] * v[0] + m[4] * v[1] + m[5] * v[2], m[6] * v[0] + m[7] * v[1] + m[8] * v[2]]
 }
 
 /// The minimal rotation taking +z to `vec` (`mju_quatZ2Vec`), used for
