@@ -22,6 +22,14 @@ enum Command {
     List(cmd::list::ListArgs),
     /// Print the division names, one per line.
     Divisions,
+    /// Read MJCF models and write re-emitted MJCF and MTG schema files.
+    Import(cmd::import::Args),
+    /// Run the forward dynamics on one state and print or write MuJoCo-named fields.
+    Forward(cmd::forward::Args),
+    /// Step a model under seeded random controls.
+    Step(cmd::step::Args),
+    /// Compare every pipeline stage with the MuJoCo oracle and print a table.
+    Parity(cmd::parity::Args),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +38,10 @@ fn main() -> ExitCode {
         Command::Compile(args) => cmd::compile::run(args),
         Command::List(args) => cmd::list::run_list(args),
         Command::Divisions => cmd::list::run_divisions(),
+        Command::Import(args) => cmd::import::run(args),
+        Command::Forward(args) => cmd::forward::run(args),
+        Command::Step(args) => cmd::step::run(args),
+        Command::Parity(args) => cmd::parity::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

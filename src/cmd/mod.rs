@@ -1,4 +1,8 @@
 //! One module per subcommand.
 
 pub mod compile;
+pub mod forward;
+pub mod import;
 pub mod list;
+pub mod parity;
+pub mod step;

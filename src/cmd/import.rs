@@ -1,0 +1,8 @@
+//! `mxt import`.
+
+#[derive(clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("import: not implemented yet")
+}

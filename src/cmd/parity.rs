@@ -1,0 +1,8 @@
+//! `mxt parity`.
+
+#[derive(clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("parity: not implemented yet")
+}
