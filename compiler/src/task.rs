@@ -12,6 +12,8 @@ pub struct Task {
     /// Task family: `reach`, `reach_hard`, `touch`, `push`, `reach_handsup`,
     /// `reach_hard_handsup`, `reach2_handsup`, `reach_handsup2`.
     pub family: String,
+    /// The agent's root body (its subtree is the agent).
+    pub root: String,
     /// Goals in slot order (the MTG's goal slots 0, 1, 2).
     pub goals: Vec<Goal>,
     /// Objects whose start position is sampled at reset (touch ball, push box),
