@@ -6,8 +6,10 @@ use std::path::PathBuf;
 /// A compiler error; its `Display` is the message shown to users.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    /// The OS error is part of the message (not a `source`), so printing the
+    /// error chain does not repeat it.
+    #[error("{}: {error}", path.display())]
+    Io { path: PathBuf, error: std::io::Error },
 
     /// Malformed XML or MJCF. `line` is 1-based, 0 when unknown.
     #[error("{file}:{line}: <{element}>{}: {message}", attribute.as_ref().map(|a| format!(" attribute '{a}'")).unwrap_or_default())]
@@ -46,6 +48,6 @@ impl Error {
 
     /// An `Io` error for `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io { path: path.into(), error: source }
     }
 }
