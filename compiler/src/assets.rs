@@ -14,7 +14,23 @@ macro_rules! embedded {
 
 static EMBEDDED: &[(&str, &str)] = embedded![
     // blueprints (assets/blueprints/*.toml)
+    "blueprints/ant.toml",
+    "blueprints/centipede.toml",
+    "blueprints/claw.toml",
+    "blueprints/worm.toml",
     // tasks and catalogue (assets/tasks/*.toml, assets/catalogue/*.toml)
+    "tasks/push.toml",
+    "tasks/reach.toml",
+    "tasks/reach2_handsup.toml",
+    "tasks/reach_handsup.toml",
+    "tasks/reach_handsup2.toml",
+    "tasks/reach_hard.toml",
+    "tasks/reach_hard_handsup.toml",
+    "tasks/touch.toml",
+    "catalogue/divisions.toml",
+    "catalogue/paper.toml",
+    "catalogue/registered.toml",
+    "catalogue/unimals.toml",
 ];
 
 /// The contents of `assets/<path>`, and the label to use in error messages.
