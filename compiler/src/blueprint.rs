@@ -345,7 +345,9 @@ impl Builder<'_> {
             self.claim(false, &name, &format!("{}.name", joint.field))?;
             let mut h = Joint::new(&name, JointType::Hinge);
             h.pos = child_anchor;
-            h.axis = math::normalize(axis);
+            // Degree-to-radian rotations leave 1e-16 residues on zero components;
+            // snap them so emitted axes read as the blueprint means them.
+            h.axis = math::normalize(axis).map(|c| if c.abs() < 1e-12 { 0.0 } else { c });
             h.limited = true;
             h.range = range;
             h.ref_ = pose.mids[k];

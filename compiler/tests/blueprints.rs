@@ -355,7 +355,9 @@ fn joint_ranges_defaults_and_physics_parameters() {
             assert!(close(j.ref_, deg(0.5 * (lo + hi)), 1e-12), "{name}: default angle is mid-range");
         }
         for (_, j) in a.scene.joints().filter(|(_, j)| j.kind == JointType::Hinge) {
-            assert_eq!((j.damping, j.armature, j.stiffness, j.frictionloss), (35.0, 1.0, 0.0, 0.0), "{}", j.name);
+            // The worm's damping is 0.1 x its strength (docs/physics.md).
+            let damping = if family == Family::Worm { 300.0 } else { 35.0 };
+            assert_eq!((j.damping, j.armature, j.stiffness, j.frictionloss), (damping, 1.0, 0.0, 0.0), "{}", j.name);
         }
         assert_eq!(a.scene.joints().filter(|(_, j)| j.kind == JointType::Free).count(), 1);
         assert_eq!(hinge_count(&a.scene), a.scene.actuators.len());
