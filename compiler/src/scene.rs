@@ -132,7 +132,7 @@ impl Default for SimOptions {
             iterations: 100,
             ls_iterations: 50,
             noslip_iterations: 0,
-            ccd_iterations: 50,
+            ccd_iterations: 35,
             o_margin: 0.0,
             o_solref: [0.02, 1.0],
             o_solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
@@ -143,8 +143,9 @@ impl Default for SimOptions {
 }
 
 /// `<option><flag>`. Each field is the flag's value: `true` = "enable".
-/// Defaults are MuJoCo's (all pipeline stages on; `override`, `energy`,
-/// `fwdinv`, `invdiscrete`, `multiccd`, `island` off).
+/// Defaults are MuJoCo 4.0.1's: every stage on, `island` and `multiccd`
+/// included (both are disable-bits there); `override`, `energy`, `fwdinv` and
+/// `invdiscrete` off.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Flags {
     pub constraint: bool,
@@ -194,12 +195,12 @@ impl Default for Flags {
             eulerdamp: true,
             autoreset: true,
             nativeccd: true,
-            island: false,
+            island: true,
             override_: false,
             energy: false,
             fwdinv: false,
             invdiscrete: false,
-            multiccd: false,
+            multiccd: true,
         }
     }
 }

@@ -1,0 +1,5 @@
+<mujoco>
+  <option>
+    <flag gravity="off"/>
+  </option>
+</mujoco>

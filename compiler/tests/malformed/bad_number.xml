@@ -1,0 +1,5 @@
+<mujoco>
+  <worldbody>
+    <geom size="0.1x"/>
+  </worldbody>
+</mujoco>

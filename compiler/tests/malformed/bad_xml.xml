@@ -1,0 +1,3 @@
+<mujoco>
+  <worldbody>
+</mujoco>

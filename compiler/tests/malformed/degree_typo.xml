@@ -1,0 +1,3 @@
+<mujoco>
+  <compiler angle="degrees"/>
+</mujoco>

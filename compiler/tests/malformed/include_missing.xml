@@ -1,0 +1,3 @@
+<mujoco>
+  <include file="no_such_file.xml"/>
+</mujoco>

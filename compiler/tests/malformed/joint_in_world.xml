@@ -1,0 +1,5 @@
+<mujoco>
+  <worldbody>
+    <joint name="j"/>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,11 @@
+<mujoco>
+  <worldbody>
+    <body>
+      <joint name="hip"/>
+      <geom size="0.1"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="knee" gear="10"/>
+  </actuator>
+</mujoco>

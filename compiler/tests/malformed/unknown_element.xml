@@ -1,0 +1,5 @@
+<mujoco>
+  <worldbody>
+    <blob name="b"/>
+  </worldbody>
+</mujoco>
