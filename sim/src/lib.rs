@@ -1,1 +1,41 @@
 //! mxt-sim: MuJoCo-compatible dynamics.
+//!
+//! A [`Model`] (static, MuJoCo's `mjModel` layout) is built from a scene;
+//! a [`Data`] (MuJoCo's `mjData`) holds the state and every intermediate.
+//! The step is a pipeline of stages, each a plain function of
+//! `(&Model, &mut Data)` named after MuJoCo's:
+//!
+//! - position: [`kinematics`], [`com_pos`], [`crb`], [`factor_m`], [`transmission`];
+//! - velocity: [`com_vel`], [`passive`], [`rne`];
+//! - [`actuation`], [`fwd_acceleration`], [`fwd_constraint`];
+//! - [`forward`] runs them all; [`step`] = forward + the integrator
+//!   ([`euler`], [`implicitfast`], [`runge_kutta4`]).
+//!
+//! No stage allocates. Constraints (contacts, limits) are the next stage to
+//! come; until then `qacc = qacc_smooth`. See `docs/sim.md`.
+
+// MuJoCo names (qM, qLD, dof_Madr) and index loops that mirror its array
+// formulas are kept on purpose.
+#![allow(non_snake_case, clippy::needless_range_loop)]
+
+pub mod data;
+pub mod forces;
+pub mod forward;
+pub mod inertia;
+pub mod integrate;
+pub mod kinematics;
+pub mod model;
+pub mod parity;
+pub mod randgen;
+pub mod rng;
+pub mod spatial;
+pub mod velocity;
+
+pub use data::Data;
+pub use forces::{actuation, passive, transmission};
+pub use forward::{forward, fwd_acceleration, fwd_actuation, fwd_constraint, fwd_position, fwd_velocity};
+pub use inertia::{crb, factor_m, mul_m, solve_m};
+pub use integrate::{euler, implicitfast, integrate_pos, runge_kutta4, step};
+pub use kinematics::{com_pos, kinematics};
+pub use model::Model;
+pub use velocity::{com_vel, rne};

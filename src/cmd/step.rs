@@ -1,8 +1,102 @@
-//! `mxt step`.
+//! `mxt step MODEL.xml --steps N [--seed S] [--out TRAJ.json]`: steps the
+//! model under uniform random controls (within `ctrlrange`, or [-1, 1] for
+//! unlimited actuators) drawn from the seed.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use mxt_compiler::atomic::write_atomic;
+use mxt_compiler::mjcf::read_mjcf_file;
+use mxt_sim::rng::Rng;
+use mxt_sim::{Data, Model};
+use serde_json::json;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// MJCF model.
+    pub model: PathBuf,
+    /// Number of steps.
+    #[arg(long)]
+    pub steps: usize,
+    /// Seed of the random controls.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write the trajectory (time, qpos, qvel per state; ctrl per step) as JSON.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("step: not implemented yet")
+/// Reads an MJCF file into a model and its data; warns on stderr when the
+/// model has constraints that mxt-sim does not simulate yet.
+pub fn load_model(path: &Path) -> anyhow::Result<(Model, Data)> {
+    let scene = read_mjcf_file(path)?;
+    let model = Model::from_scene(&scene).with_context(|| format!("building the model of {}", path.display()))?;
+    if model.has_constraints() {
+        eprintln!(
+            "note: {} has contacts, joint limits or friction loss enabled; mxt-sim has no constraint stage yet, \
+             so they are ignored (qacc = qacc_smooth)",
+            path.display()
+        );
+    }
+    let data = Data::new(&model);
+    Ok((model, data))
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (model, mut d) = load_model(&args.model)?;
+    let mut rng = Rng::new(args.seed);
+    let keep = args.out.is_some();
+    let (mut times, mut qpos, mut qvel, mut ctrl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    if keep {
+        times.push(d.time);
+        qpos.push(d.qpos.clone());
+        qvel.push(d.qvel.clone());
+    }
+    let start = Instant::now();
+    for _ in 0..args.steps {
+        for i in 0..model.nu {
+            let (lo, hi) = if model.actuator_ctrllimited[i] {
+                (model.actuator_ctrlrange[2 * i], model.actuator_ctrlrange[2 * i + 1])
+            } else {
+                (-1.0, 1.0)
+            };
+            d.ctrl[i] = rng.range(lo, hi);
+        }
+        mxt_sim::step(&model, &mut d);
+        if keep {
+            times.push(d.time);
+            qpos.push(d.qpos.clone());
+            qvel.push(d.qvel.clone());
+            ctrl.push(d.ctrl.clone());
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    if !d.qpos.iter().chain(&d.qvel).all(|x| x.is_finite()) {
+        eprintln!("warning: the state is not finite after {} steps", args.steps);
+    }
+    match &args.out {
+        Some(path) => {
+            let traj = json!({
+                "model": model.name,
+                "timestep": model.opt.timestep,
+                "seed": args.seed,
+                "steps": args.steps,
+                "time": times,
+                "qpos": qpos,
+                "qvel": qvel,
+                "ctrl": ctrl,
+            });
+            write_atomic(path, (serde_json::to_string(&traj)? + "\n").as_bytes())?;
+        }
+        None => {
+            let norm = d.qpos.iter().map(|x| x * x).sum::<f64>().sqrt();
+            println!("steps: {}", args.steps);
+            println!("sim time: {:.6} s", d.time);
+            println!("final qpos norm: {norm:.9}");
+            println!("wall time: {:.3} ms", wall * 1e3);
+            println!("steps/s: {:.0}", if wall > 0.0 { args.steps as f64 / wall } else { f64::INFINITY });
+        }
+    }
+    Ok(())
 }

@@ -1,0 +1,368 @@
+//! `Data`: the dynamic state and every intermediate of a step, as MuJoCo's
+//! `mjData`. Every buffer is allocated once in [`Data::new`]; the stages only
+//! write into them.
+
+use crate::model::Model;
+
+/// Simulation state and stage outputs. Field names and layouts are MuJoCo's.
+#[derive(Clone, Debug)]
+pub struct Data {
+    // State and inputs.
+    pub time: f64,
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+    /// Actuator activations (none yet: dyntype none only).
+    pub act: Vec<f64>,
+    pub ctrl: Vec<f64>,
+    pub qfrc_applied: Vec<f64>,
+    /// Per body: force (3) then torque (3), in world coordinates, applied at the body's centre of mass.
+    pub xfrc_applied: Vec<f64>,
+    pub mocap_pos: Vec<f64>,
+    pub mocap_quat: Vec<f64>,
+
+    // Outputs of the acceleration stages.
+    pub qacc: Vec<f64>,
+    pub qacc_smooth: Vec<f64>,
+    pub qfrc_constraint: Vec<f64>,
+
+    // Position dependent: kinematics.
+    pub xpos: Vec<f64>,
+    pub xquat: Vec<f64>,
+    pub xmat: Vec<f64>,
+    pub xipos: Vec<f64>,
+    pub ximat: Vec<f64>,
+    pub xanchor: Vec<f64>,
+    pub xaxis: Vec<f64>,
+    pub geom_xpos: Vec<f64>,
+    pub geom_xmat: Vec<f64>,
+    pub site_xpos: Vec<f64>,
+    pub site_xmat: Vec<f64>,
+
+    // Position dependent: com_pos, crb, factor_m, transmission.
+    pub subtree_com: Vec<f64>,
+    pub cinert: Vec<f64>,
+    pub cdof: Vec<f64>,
+    pub crb: Vec<f64>,
+    /// Inertia in MuJoCo's tree-sparse layout (see `Model::dof_Madr`); [`Data::full_m`] expands it.
+    pub qM: Vec<f64>,
+    /// L'DL factor of `qM`, same layout: the diagonal holds D, the rest L.
+    pub qLD: Vec<f64>,
+    pub qLDiagInv: Vec<f64>,
+    pub actuator_length: Vec<f64>,
+    pub moment_rownnz: Vec<usize>,
+    pub moment_rowadr: Vec<usize>,
+    pub moment_colind: Vec<usize>,
+    pub actuator_moment: Vec<f64>,
+
+    // Velocity dependent.
+    pub actuator_velocity: Vec<f64>,
+    pub cvel: Vec<f64>,
+    pub cdof_dot: Vec<f64>,
+    pub qfrc_bias: Vec<f64>,
+    pub qfrc_spring: Vec<f64>,
+    pub qfrc_damper: Vec<f64>,
+    pub qfrc_passive: Vec<f64>,
+
+    // Control dependent.
+    pub actuator_force: Vec<f64>,
+    pub qfrc_actuator: Vec<f64>,
+    pub qfrc_smooth: Vec<f64>,
+
+    // Integrators.
+    /// L'DL factor of the modified inertia (M + h D) of Euler and implicitfast, `qM`'s layout.
+    pub qH: Vec<f64>,
+    pub qHDiagInv: Vec<f64>,
+    /// d(qfrc_passive + qfrc_actuator)/d qvel restricted to `qM`'s layout (symmetric part).
+    pub qDeriv: Vec<f64>,
+
+    // Scratch (not part of MuJoCo's public data, kept here so no stage allocates).
+    pub(crate) cacc: Vec<f64>,
+    pub(crate) cfrc_body: Vec<f64>,
+    pub(crate) scratch_nv: Vec<f64>,
+    pub(crate) rk_qpos: Vec<f64>,
+    pub(crate) rk_qvel: Vec<f64>,
+    /// Stage velocities (4 x nv) and accelerations (4 x nv) of RK4.
+    pub(crate) rk_vel: Vec<f64>,
+    pub(crate) rk_acc: Vec<f64>,
+    pub(crate) rk_dvel: Vec<f64>,
+    pub(crate) rk_dacc: Vec<f64>,
+}
+
+impl Data {
+    /// Allocates every buffer and sets the state to the model's reference
+    /// pose (qpos0, zero velocity and controls, mocap bodies at their model pose).
+    pub fn new(m: &Model) -> Data {
+        let (nq, nv, nu, nb, nj, ng, ns) = (m.nq, m.nv, m.nu, m.nbody, m.njnt, m.ngeom, m.nsite);
+        let mut moment_rowadr = Vec::with_capacity(nu);
+        let mut adr = 0;
+        for i in 0..nu {
+            moment_rowadr.push(adr);
+            adr += m.actuator_momentnum[i];
+        }
+        let njmom = adr;
+        let mut d = Data {
+            time: 0.0,
+            qpos: m.qpos0.clone(),
+            qvel: vec![0.0; nv],
+            act: Vec::new(),
+            ctrl: vec![0.0; nu],
+            qfrc_applied: vec![0.0; nv],
+            xfrc_applied: vec![0.0; 6 * nb],
+            mocap_pos: vec![0.0; 3 * m.nmocap],
+            mocap_quat: vec![0.0; 4 * m.nmocap],
+            qacc: vec![0.0; nv],
+            qacc_smooth: vec![0.0; nv],
+            qfrc_constraint: vec![0.0; nv],
+            xpos: vec![0.0; 3 * nb],
+            xquat: vec![0.0; 4 * nb],
+            xmat: vec![0.0; 9 * nb],
+            xipos: vec![0.0; 3 * nb],
+            ximat: vec![0.0; 9 * nb],
+            xanchor: vec![0.0; 3 * nj],
+            xaxis: vec![0.0; 3 * nj],
+            geom_xpos: vec![0.0; 3 * ng],
+            geom_xmat: vec![0.0; 9 * ng],
+            site_xpos: vec![0.0; 3 * ns],
+            site_xmat: vec![0.0; 9 * ns],
+            subtree_com: vec![0.0; 3 * nb],
+            cinert: vec![0.0; 10 * nb],
+            cdof: vec![0.0; 6 * nv],
+            crb: vec![0.0; 10 * nb],
+            qM: vec![0.0; m.nM],
+            qLD: vec![0.0; m.nM],
+            qLDiagInv: vec![0.0; nv],
+            actuator_length: vec![0.0; nu],
+            moment_rownnz: m.actuator_momentnum.clone(),
+            moment_rowadr,
+            moment_colind: vec![0; njmom],
+            actuator_moment: vec![0.0; njmom],
+            actuator_velocity: vec![0.0; nu],
+            cvel: vec![0.0; 6 * nb],
+            cdof_dot: vec![0.0; 6 * nv],
+            qfrc_bias: vec![0.0; nv],
+            qfrc_spring: vec![0.0; nv],
+            qfrc_damper: vec![0.0; nv],
+            qfrc_passive: vec![0.0; nv],
+            actuator_force: vec![0.0; nu],
+            qfrc_actuator: vec![0.0; nv],
+            qfrc_smooth: vec![0.0; nv],
+            qH: vec![0.0; m.nM],
+            qHDiagInv: vec![0.0; nv],
+            qDeriv: vec![0.0; m.nM],
+            cacc: vec![0.0; 6 * nb],
+            cfrc_body: vec![0.0; 6 * nb],
+            scratch_nv: vec![0.0; nv],
+            rk_qpos: vec![0.0; nq],
+            rk_qvel: vec![0.0; nv],
+            rk_vel: vec![0.0; 4 * nv],
+            rk_acc: vec![0.0; 4 * nv],
+            rk_dvel: vec![0.0; nv],
+            rk_dacc: vec![0.0; nv],
+        };
+        d.reset(m);
+        d
+    }
+
+    /// Returns to the reference pose: qpos0, zero velocity, controls, applied
+    /// forces and time; mocap bodies at their model pose.
+    pub fn reset(&mut self, m: &Model) {
+        self.time = 0.0;
+        self.qpos.copy_from_slice(&m.qpos0);
+        self.qvel.fill(0.0);
+        self.act.fill(0.0);
+        self.ctrl.fill(0.0);
+        self.qfrc_applied.fill(0.0);
+        self.xfrc_applied.fill(0.0);
+        self.qacc.fill(0.0);
+        for b in 0..m.nbody {
+            let id = m.body_mocapid[b];
+            if id >= 0 {
+                let id = id as usize;
+                self.mocap_pos[3 * id..3 * id + 3].copy_from_slice(&m.body_pos[3 * b..3 * b + 3]);
+                self.mocap_quat[4 * id..4 * id + 4].copy_from_slice(&m.body_quat[4 * b..4 * b + 4]);
+            }
+        }
+    }
+
+    /// The inertia `qM` as a dense row-major nv x nv matrix (MuJoCo's `mj_fullM`).
+    pub fn full_m(&self, m: &Model) -> Vec<f64> {
+        full_from_sparse(m, &self.qM)
+    }
+
+    /// The actuator moment matrix as a dense row-major nu x nv matrix.
+    pub fn moment_dense(&self, m: &Model) -> Vec<f64> {
+        let mut out = vec![0.0; m.nu * m.nv];
+        for i in 0..m.nu {
+            for k in 0..self.moment_rownnz[i] {
+                let a = self.moment_rowadr[i] + k;
+                out[i * m.nv + self.moment_colind[a]] = self.actuator_moment[a];
+            }
+        }
+        out
+    }
+}
+
+/// Expands a symmetric matrix in `qM`'s tree-sparse layout to dense row-major nv x nv.
+pub fn full_from_sparse(m: &Model, sparse: &[f64]) -> Vec<f64> {
+    let nv = m.nv;
+    let mut out = vec![0.0; nv * nv];
+    for i in 0..nv {
+        let mut adr = m.dof_Madr[i];
+        out[i * nv + i] = sparse[adr];
+        let mut j = m.dof_parentid[i];
+        while j >= 0 {
+            adr += 1;
+            let j_ = j as usize;
+            out[i * nv + j_] = sparse[adr];
+            out[j_ * nv + i] = sparse[adr];
+            j = m.dof_parentid[j_];
+        }
+    }
+    out
+}
+
+/// One name table for [`Data::field`], [`Data::field_mut`] and [`Data::FIELD_NAMES`].
+macro_rules! data_fields {
+    ($($name:ident),* $(,)?) => {
+        impl Data {
+            /// The names of the `f64` fields that [`Data::field`] knows.
+            pub const FIELD_NAMES: &'static [&'static str] = &[$(stringify!($name)),*];
+
+            /// A field by its MuJoCo name (the `f64` arrays of this struct).
+            pub fn field(&self, name: &str) -> Option<&[f64]> {
+                match name {
+                    $(stringify!($name) => Some(&self.$name),)*
+                    _ => None,
+                }
+            }
+
+            /// A field by its MuJoCo name, writable (to start a stage from
+            /// another simulator's intermediate results).
+            pub fn field_mut(&mut self, name: &str) -> Option<&mut [f64]> {
+                match name {
+                    $(stringify!($name) => Some(&mut self.$name),)*
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+data_fields!(
+    qpos,
+    qvel,
+    act,
+    ctrl,
+    qfrc_applied,
+    xfrc_applied,
+    mocap_pos,
+    mocap_quat,
+    qacc,
+    qacc_smooth,
+    qfrc_constraint,
+    xpos,
+    xquat,
+    xmat,
+    xipos,
+    ximat,
+    xanchor,
+    xaxis,
+    geom_xpos,
+    geom_xmat,
+    site_xpos,
+    site_xmat,
+    subtree_com,
+    cinert,
+    cdof,
+    crb,
+    qM,
+    qLD,
+    qLDiagInv,
+    actuator_length,
+    actuator_moment,
+    actuator_velocity,
+    cvel,
+    cdof_dot,
+    qfrc_bias,
+    qfrc_spring,
+    qfrc_damper,
+    qfrc_passive,
+    actuator_force,
+    qfrc_actuator,
+    qfrc_smooth,
+    qH,
+    qHDiagInv,
+    qDeriv,
+);
+
+impl Data {
+    /// Sets `qM` from a dense row-major nv x nv matrix (its lower tree-sparse part).
+    pub fn set_full_m(&mut self, m: &Model, dense: &[f64]) {
+        let nv = m.nv;
+        for i in 0..nv {
+            let mut adr = m.dof_Madr[i];
+            self.qM[adr] = dense[i * nv + i];
+            let mut j = m.dof_parentid[i];
+            while j >= 0 {
+                adr += 1;
+                self.qM[adr] = dense[i * nv + j as usize];
+                j = m.dof_parentid[j as usize];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mxt_compiler::scene::{Body, Geom, GeomType, Joint, JointType, Scene};
+
+    fn model() -> Model {
+        let mut s = Scene::new("t");
+        let mut b = Body::new("ball", 0);
+        b.pos = [0.0, 0.0, 2.0];
+        b.joints.push(Joint::new("free", JointType::Free));
+        b.geoms.push(Geom::new(GeomType::Sphere, [0.1, 0.0, 0.0]));
+        s.push_body(b);
+        let mut mocap = Body::new("target", 0);
+        mocap.mocap = true;
+        mocap.pos = [1.0, 2.0, 3.0];
+        mocap.geoms.push(Geom::new(GeomType::Sphere, [0.1, 0.0, 0.0]));
+        s.push_body(mocap);
+        Model::from_scene(&s).expect("model")
+    }
+
+    #[test]
+    fn new_data_is_at_the_reference_pose() {
+        let m = model();
+        let d = Data::new(&m);
+        assert_eq!(d.qpos, vec![0.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(d.mocap_pos, vec![1.0, 2.0, 3.0]);
+        assert_eq!(d.mocap_quat, vec![1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(d.qM.len(), m.nM);
+    }
+
+    #[test]
+    fn every_field_name_resolves_both_ways() {
+        let m = model();
+        let mut d = Data::new(&m);
+        for name in Data::FIELD_NAMES {
+            let n = d.field(name).expect("known").len();
+            assert_eq!(d.field_mut(name).expect("known").len(), n, "{name}");
+        }
+        assert!(d.field("no_such_field").is_none());
+    }
+
+    #[test]
+    fn a_free_body_falls_with_gravity() {
+        let m = model();
+        let mut d = Data::new(&m);
+        crate::forward(&m, &mut d);
+        assert!((d.qacc[2] + 9.81).abs() < 1e-12, "{:?}", d.qacc);
+        assert!(d.qacc.iter().enumerate().all(|(i, a)| i == 2 || a.abs() < 1e-12));
+        let dense = d.full_m(&m);
+        let mut back = Data::new(&m);
+        back.set_full_m(&m, &dense);
+        assert_eq!(back.qM, d.qM);
+    }
+}

@@ -1,0 +1,69 @@
+//! The forward dynamics pipeline, in MuJoCo's order and under its names:
+//! `fwd_position` (kinematics, com_pos, crb, factor_m, transmission),
+//! `fwd_velocity` (com_vel, passive, rne, actuator velocities),
+//! `fwd_actuation`, `fwd_acceleration` (qacc_smooth = M^-1 qfrc_smooth) and
+//! `fwd_constraint`.
+//!
+//! Constraints (contacts, joint limits, friction loss) are not simulated yet:
+//! `fwd_constraint` sets `qacc = qacc_smooth` whatever the flags say
+//! (`Model::has_constraints` tells whether MuJoCo would have added rows).
+
+use crate::data::Data;
+use crate::forces::{actuation, actuator_velocity, passive, transmission, xfrc_accumulate};
+use crate::inertia::{crb, factor_m, solve_m};
+use crate::kinematics::{com_pos, kinematics};
+use crate::model::Model;
+use crate::velocity::{com_vel, rne};
+
+/// Position-dependent stages.
+pub fn fwd_position(m: &Model, d: &mut Data) {
+    kinematics(m, d);
+    com_pos(m, d);
+    crb(m, d);
+    factor_m(m, d);
+    transmission(m, d);
+}
+
+/// Velocity-dependent stages.
+pub fn fwd_velocity(m: &Model, d: &mut Data) {
+    actuator_velocity(m, d);
+    com_vel(m, d);
+    passive(m, d);
+    rne(m, d);
+}
+
+/// Control-dependent stage: actuator forces and `qfrc_actuator`.
+pub fn fwd_actuation(m: &Model, d: &mut Data) {
+    actuation(m, d);
+}
+
+/// `qfrc_smooth = qfrc_passive - qfrc_bias + qfrc_applied + qfrc_actuator + J' xfrc_applied`
+/// and `qacc_smooth = M^-1 qfrc_smooth`.
+pub fn fwd_acceleration(m: &Model, d: &mut Data) {
+    for i in 0..m.nv {
+        d.qfrc_smooth[i] = d.qfrc_passive[i] - d.qfrc_bias[i] + d.qfrc_applied[i] + d.qfrc_actuator[i];
+    }
+    let mut qfrc = std::mem::take(&mut d.qfrc_smooth);
+    xfrc_accumulate(m, d, &mut qfrc);
+    d.qfrc_smooth = qfrc;
+    d.qacc_smooth.copy_from_slice(&d.qfrc_smooth);
+    let mut x = std::mem::take(&mut d.qacc_smooth);
+    solve_m(m, d, &mut x);
+    d.qacc_smooth = x;
+}
+
+/// Constraint stage placeholder: no constraint rows yet, so
+/// `qacc = qacc_smooth` and `qfrc_constraint = 0`.
+pub fn fwd_constraint(_m: &Model, d: &mut Data) {
+    d.qfrc_constraint.fill(0.0);
+    d.qacc.copy_from_slice(&d.qacc_smooth);
+}
+
+/// The whole forward dynamics (MuJoCo's `mj_forward`).
+pub fn forward(m: &Model, d: &mut Data) {
+    fwd_position(m, d);
+    fwd_velocity(m, d);
+    fwd_actuation(m, d);
+    fwd_acceleration(m, d);
+    fwd_constraint(m, d);
+}

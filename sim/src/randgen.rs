@@ -1,0 +1,405 @@
+//! Random MJCF models for parity tests (a test utility, in the spirit of
+//! MJX's random-model parity tests): random kinematic trees with free, ball,
+//! hinge and slide joints (several per body), random frames written in every
+//! orientation form, geoms of every primitive type (sizes, densities, masses,
+//! `fromto`), explicit inertials, armature, damping, stiffness, springref and
+//! ref, actuators of each kind (`motor`, `position`, `general` with affine
+//! gain and bias), random gravity, timestep and integrator.
+//!
+//! The output is MJCF text, so the same model goes through mxt's MJCF reader
+//! and through MuJoCo's. Same seed and options, same bytes.
+
+use std::fmt::Write;
+
+use crate::rng::Rng;
+
+/// What the generator may produce.
+#[derive(Clone, Debug)]
+pub struct GenOptions {
+    /// Maximum number of bodies besides the world.
+    pub max_bodies: usize,
+    /// Maximum tree depth below the world.
+    pub max_depth: usize,
+    /// Maximum children per body.
+    pub max_children: usize,
+    /// The integrator; `None` picks Euler, implicitfast or RK4 at random.
+    pub integrator: Option<&'static str>,
+    /// Write `<flag contact="disable" limit="disable"/>` (mxt has no constraints yet).
+    pub disable_constraints: bool,
+    /// Keep parameters in a range where 1000-step trajectories stay smooth
+    /// (damping everywhere, moderate stiffness and speeds).
+    pub gentle: bool,
+}
+
+impl Default for GenOptions {
+    fn default() -> Self {
+        GenOptions { max_bodies: 8, max_depth: 4, max_children: 3, integrator: None, disable_constraints: true, gentle: false }
+    }
+}
+
+/// A random model with default options.
+pub fn random_mjcf(seed: u64) -> String {
+    random_mjcf_with(seed, &GenOptions::default())
+}
+
+/// A random model.
+pub fn random_mjcf_with(seed: u64, opts: &GenOptions) -> String {
+    Gen { rng: Rng::new(seed), opts: opts.clone(), nbodies: 0, njoints: 0, ngeoms: 0, actuated: Vec::new(), degrees: false }.model(seed)
+}
+
+struct Gen {
+    rng: Rng,
+    opts: GenOptions,
+    nbodies: usize,
+    njoints: usize,
+    ngeoms: usize,
+    /// Hinge and slide joints that actuators may drive.
+    actuated: Vec<String>,
+    /// `compiler angle="degree"`.
+    degrees: bool,
+}
+
+fn f(x: f64) -> String {
+    // Shortest text that parses back to the same double.
+    format!("{x}")
+}
+
+fn v(xs: &[f64]) -> String {
+    xs.iter().map(|&x| f(x)).collect::<Vec<_>>().join(" ")
+}
+
+impl Gen {
+    fn r(&mut self, lo: f64, hi: f64) -> f64 {
+        // Round to a few digits so the XML stays readable; both parsers see the same text.
+        let x = self.rng.range(lo, hi);
+        (x * 1e4).round() / 1e4
+    }
+
+    fn model(mut self, seed: u64) -> String {
+        let mut out = String::new();
+        self.degrees = self.rng.chance(0.3);
+        let _ = writeln!(out, "<mujoco model=\"random_{seed}\">");
+        let _ = writeln!(out, "  <compiler angle=\"{}\"/>", if self.degrees { "degree" } else { "radian" });
+        let integrator = match self.opts.integrator {
+            Some(i) => i,
+            None => ["Euler", "implicitfast", "RK4"][self.rng.below(3)],
+        };
+        let timestep = if self.opts.gentle { self.r(0.001, 0.004) } else { self.r(0.001, 0.01) };
+        let gravity = if self.rng.chance(0.5) { [0.0, 0.0, -9.81] } else { [self.r(-3.0, 3.0), self.r(-3.0, 3.0), self.r(-12.0, 0.0)] };
+        let _ = writeln!(out, "  <option timestep=\"{}\" gravity=\"{}\" integrator=\"{integrator}\">", f(timestep), v(&gravity));
+        let mut flags = String::new();
+        if self.opts.disable_constraints {
+            flags.push_str(" contact=\"disable\" limit=\"disable\"");
+        }
+        for flag in ["eulerdamp", "gravity", "spring", "damper", "clampctrl", "actuation"] {
+            if self.rng.chance(0.06) {
+                let _ = write!(flags, " {flag}=\"disable\"");
+            }
+        }
+        let _ = writeln!(out, "    <flag{flags}/>");
+        let _ = writeln!(out, "  </option>");
+        if self.rng.chance(0.3) {
+            // A default class exercises the readers' default resolution.
+            let _ = writeln!(out, "  <default>");
+            let _ = writeln!(out, "    <joint armature=\"{}\" damping=\"{}\"/>", f(self.r(0.0, 0.05)), f(self.r(0.0, 0.5)));
+            let _ = writeln!(out, "    <geom density=\"{}\"/>", f(self.r(300.0, 2000.0)));
+            let _ = writeln!(out, "  </default>");
+        }
+        let _ = writeln!(out, "  <worldbody>");
+        if self.rng.chance(0.5) {
+            let _ = writeln!(out, "    <geom name=\"floor\" type=\"plane\" size=\"5 5 0.1\"/>");
+            self.ngeoms += 1;
+        }
+        let trees = 1 + self.rng.below(3);
+        for _ in 0..trees {
+            if self.nbodies >= self.opts.max_bodies {
+                break;
+            }
+            self.body(&mut out, 1, 2);
+        }
+        let _ = writeln!(out, "  </worldbody>");
+        let acts = self.actuators();
+        if !acts.is_empty() {
+            let _ = writeln!(out, "  <actuator>\n{acts}  </actuator>");
+        }
+        let _ = writeln!(out, "</mujoco>");
+        out
+    }
+
+    fn angle(&self, radians: f64) -> f64 {
+        if self.degrees {
+            (radians.to_degrees() * 1e4).round() / 1e4
+        } else {
+            radians
+        }
+    }
+
+    /// A random orientation attribute (or none).
+    fn orientation(&mut self) -> String {
+        match self.rng.below(5) {
+            0 => {
+                let q = self.rng.quat();
+                format!(" quat=\"{}\"", v(&q.map(|x| (x * 1e4).round() / 1e4)))
+            }
+            1 => {
+                let a = self.rng.unit3().map(|x| (x * 1e3).round() / 1e3);
+                let ang = self.r(-3.0, 3.0);
+                let ang = self.angle(ang);
+                format!(" axisangle=\"{} {}\"", v(&a), f(ang))
+            }
+            2 => {
+                let e = [self.r(-3.0, 3.0), self.r(-3.0, 3.0), self.r(-3.0, 3.0)].map(|x| self.angle(x));
+                format!(" euler=\"{}\"", v(&e))
+            }
+            3 => {
+                let z = [self.r(-1.0, 1.0), self.r(-1.0, 1.0), self.r(0.1, 1.0)];
+                format!(" zaxis=\"{}\"", v(&z))
+            }
+            _ => String::new(),
+        }
+    }
+
+    fn body(&mut self, out: &mut String, depth: usize, indent: usize) {
+        let pad = "  ".repeat(indent);
+        let id = self.nbodies;
+        self.nbodies += 1;
+        let top = depth == 1;
+        let pos = [self.r(-0.5, 0.5), self.r(-0.5, 0.5), self.r(-0.5, 0.5) + if top { 1.0 } else { 0.0 }];
+        let mocap = top && self.rng.chance(0.08);
+        let orient = self.orientation();
+        let _ = writeln!(out, "{pad}<body name=\"b{id}\" pos=\"{}\"{orient}{}>", v(&pos), if mocap { " mocap=\"true\"" } else { "" });
+        let inner = "  ".repeat(indent + 1);
+        if !mocap {
+            if top && self.rng.chance(0.45) {
+                let name = format!("j{}", self.njoints);
+                self.njoints += 1;
+                if self.rng.chance(0.5) {
+                    let _ = writeln!(out, "{inner}<freejoint name=\"{name}\"/>");
+                } else {
+                    let damp = if self.opts.gentle || self.rng.chance(0.3) { self.r(0.0, 0.3) } else { 0.0 };
+                    let _ = writeln!(out, "{inner}<joint name=\"{name}\" type=\"free\" damping=\"{}\"/>", f(damp));
+                }
+            } else if !(top && self.rng.chance(0.15)) {
+                self.joints(out, &inner);
+            }
+        }
+        if self.rng.chance(0.2) {
+            self.inertial(out, &inner);
+        }
+        let ngeom = 1 + self.rng.below(3);
+        for _ in 0..ngeom {
+            self.geom(out, &inner);
+        }
+        if self.rng.chance(0.3) {
+            let _ =
+                writeln!(out, "{inner}<site name=\"s{id}\" pos=\"{}\"/>", v(&[self.r(-0.1, 0.1), self.r(-0.1, 0.1), self.r(-0.1, 0.1)]));
+        }
+        if depth < self.opts.max_depth && !mocap {
+            let nchild = self.rng.below(self.opts.max_children + 1);
+            for _ in 0..nchild {
+                if self.nbodies >= self.opts.max_bodies {
+                    break;
+                }
+                self.body(out, depth + 1, indent + 1);
+            }
+        }
+        let _ = writeln!(out, "{pad}</body>");
+    }
+
+    fn joints(&mut self, out: &mut String, pad: &str) {
+        let n = 1 + self.rng.below(3);
+        let mut dofs = 0;
+        let mut rotated = false;
+        let mut after_ball = false;
+        for _ in 0..n {
+            // A ball may be followed only by slides (MuJoCo's rule), and comes
+            // before any hinge (a hinge then a ball about the same anchor is
+            // redundant: singular inertia). At most 6 dofs per body.
+            let mut kind = ["hinge", "hinge", "slide", "ball"][self.rng.below(4)];
+            if after_ball && kind != "slide" {
+                kind = "slide";
+            }
+            if rotated && kind == "ball" {
+                kind = "hinge";
+            }
+            rotated |= kind == "hinge";
+            let ndof = if kind == "ball" { 3 } else { 1 };
+            if dofs + ndof > 6 {
+                break;
+            }
+            dofs += ndof;
+            after_ball |= kind == "ball";
+            let name = format!("j{}", self.njoints);
+            self.njoints += 1;
+            let mut attrs = format!(" name=\"{name}\" type=\"{kind}\"");
+            if self.rng.chance(0.6) {
+                let _ = write!(attrs, " pos=\"{}\"", v(&[self.r(-0.1, 0.1), self.r(-0.1, 0.1), self.r(-0.1, 0.1)]));
+            }
+            if kind != "ball" {
+                let axis = if self.rng.chance(0.3) {
+                    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]][self.rng.below(3)]
+                } else {
+                    // Not normalized: the readers normalize.
+                    [self.r(-1.0, 1.0), self.r(-1.0, 1.0), self.r(-1.0, 1.0) + 0.05]
+                };
+                let _ = write!(attrs, " axis=\"{}\"", v(&axis));
+            }
+            let stiff_max = if self.opts.gentle { 0.5 } else { 3.0 };
+            if self.rng.chance(0.4) {
+                let _ = write!(attrs, " stiffness=\"{}\"", f(self.r(0.0, stiff_max)));
+            }
+            if self.opts.gentle || self.rng.chance(0.5) {
+                let _ = write!(attrs, " damping=\"{}\"", f(self.r(0.01, 0.5)));
+            }
+            if self.opts.gentle || self.rng.chance(0.5) {
+                let _ = write!(attrs, " armature=\"{}\"", f(self.r(0.001, 0.1)));
+            }
+            if kind != "ball" {
+                let hinge = kind == "hinge";
+                let scale = |g: &Gen, x: f64| if hinge { g.angle(x) } else { x };
+                if self.rng.chance(0.4) {
+                    let x = self.r(-1.0, 1.0);
+                    let _ = write!(attrs, " springref=\"{}\"", f(scale(self, x)));
+                }
+                if self.rng.chance(0.3) {
+                    let x = self.r(-0.5, 0.5);
+                    let _ = write!(attrs, " ref=\"{}\"", f(scale(self, x)));
+                }
+                if self.rng.chance(0.3) {
+                    let (lo, hi) = (self.r(-1.5, -0.1), self.r(0.1, 1.5));
+                    let _ = write!(attrs, " range=\"{} {}\"", f(scale(self, lo)), f(scale(self, hi)));
+                }
+                self.actuated.push(name.clone());
+            }
+            let _ = writeln!(out, "{pad}<joint{attrs}/>");
+        }
+    }
+
+    fn inertial(&mut self, out: &mut String, pad: &str) {
+        let mass = self.r(0.1, 3.0);
+        let pos = [self.r(-0.1, 0.1), self.r(-0.1, 0.1), self.r(-0.1, 0.1)];
+        if self.rng.chance(0.3) {
+            // A positive definite full inertia: diagonal dominant.
+            let d = [self.r(0.04, 0.06), self.r(0.04, 0.06), self.r(0.04, 0.06)];
+            let o = [self.r(-0.003, 0.003), self.r(-0.003, 0.003), self.r(-0.003, 0.003)];
+            let _ = writeln!(out, "{pad}<inertial pos=\"{}\" mass=\"{}\" fullinertia=\"{} {}\"/>", v(&pos), f(mass), v(&d), v(&o));
+        } else {
+            // Triangle inequality: each principal moment below the sum of the others.
+            let a = self.r(0.01, 0.1);
+            let b = self.r(0.01, 0.1);
+            let c = self.r((a - b).abs() + 0.001, a + b - 0.001);
+            let orient = self.orientation();
+            let _ = writeln!(out, "{pad}<inertial pos=\"{}\"{orient} mass=\"{}\" diaginertia=\"{}\"/>", v(&pos), f(mass), v(&[a, b, c]));
+        }
+    }
+
+    fn geom(&mut self, out: &mut String, pad: &str) {
+        let kind = ["sphere", "capsule", "ellipsoid", "cylinder", "box"][self.rng.below(5)];
+        self.ngeoms += 1;
+        let mut attrs = format!(" type=\"{kind}\"");
+        let fromto = kind != "sphere" && self.rng.chance(0.35);
+        if fromto {
+            let a = [self.r(-0.2, 0.2), self.r(-0.2, 0.2), self.r(-0.2, 0.2)];
+            let b = [a[0] + self.r(-0.3, 0.3), a[1] + self.r(-0.3, 0.3), a[2] + self.r(0.05, 0.3)];
+            let size = match kind {
+                "capsule" | "cylinder" => v(&[self.r(0.02, 0.1)]),
+                _ => v(&[self.r(0.02, 0.1), self.r(0.02, 0.1)]),
+            };
+            let _ = write!(attrs, " fromto=\"{} {}\" size=\"{size}\"", v(&a), v(&b));
+        } else {
+            let size = match kind {
+                "sphere" => vec![self.r(0.03, 0.2)],
+                "capsule" | "cylinder" => vec![self.r(0.03, 0.1), self.r(0.03, 0.2)],
+                _ => vec![self.r(0.03, 0.2), self.r(0.03, 0.2), self.r(0.03, 0.2)],
+            };
+            let pos = [self.r(-0.2, 0.2), self.r(-0.2, 0.2), self.r(-0.2, 0.2)];
+            let orient = self.orientation();
+            let _ = write!(attrs, " size=\"{}\" pos=\"{}\"{orient}", v(&size), v(&pos));
+        }
+        match self.rng.below(5) {
+            0 => {
+                let _ = write!(attrs, " mass=\"{}\"", f(self.r(0.05, 2.0)));
+            }
+            1 | 2 => {
+                let _ = write!(attrs, " density=\"{}\"", f(self.r(200.0, 3000.0)));
+            }
+            _ => {}
+        }
+        let _ = writeln!(out, "{pad}<geom{attrs}/>");
+    }
+
+    fn actuators(&mut self) -> String {
+        let mut out = String::new();
+        let joints = std::mem::take(&mut self.actuated);
+        for (k, joint) in joints.iter().enumerate() {
+            if !self.rng.chance(0.6) {
+                continue;
+            }
+            let name = format!("a{k}");
+            let mut common = String::new();
+            if self.rng.chance(0.6) {
+                let lo = self.r(-2.0, -0.2);
+                let hi = self.r(0.2, 2.0);
+                let _ = write!(common, " ctrllimited=\"true\" ctrlrange=\"{} {}\"", f(lo), f(hi));
+            }
+            if self.rng.chance(0.3) {
+                let lo = self.r(-3.0, -0.5);
+                let hi = self.r(0.5, 3.0);
+                let _ = write!(common, " forcelimited=\"true\" forcerange=\"{} {}\"", f(lo), f(hi));
+            }
+            let gear = if self.rng.chance(0.5) { 1.0 } else { self.r(-3.0, 3.0) };
+            let _ = write!(common, " gear=\"{}\"", f(gear));
+            match self.rng.below(4) {
+                0 | 1 => {
+                    let _ = writeln!(out, "    <motor name=\"{name}\" joint=\"{joint}\"{common}/>");
+                }
+                2 => {
+                    let kp = self.r(0.1, if self.opts.gentle { 2.0 } else { 10.0 });
+                    let kv = if self.rng.chance(0.5) { format!(" kv=\"{}\"", f(self.r(0.0, 0.5))) } else { String::new() };
+                    let _ = writeln!(out, "    <position name=\"{name}\" joint=\"{joint}\" kp=\"{}\"{kv}{common}/>", f(kp));
+                }
+                _ => {
+                    let affine_gain = self.rng.chance(0.5);
+                    let gain = if affine_gain {
+                        format!(
+                            " gaintype=\"affine\" gainprm=\"{} {} {}\"",
+                            f(self.r(0.2, 2.0)),
+                            f(self.r(-0.5, 0.5)),
+                            f(self.r(-0.3, 0.0))
+                        )
+                    } else {
+                        format!(" gaintype=\"fixed\" gainprm=\"{}\"", f(self.r(0.2, 2.0)))
+                    };
+                    let bias = format!(
+                        " biastype=\"affine\" biasprm=\"{} {} {}\"",
+                        f(self.r(-0.5, 0.5)),
+                        f(self.r(-2.0, 0.0)),
+                        f(self.r(-0.5, 0.0))
+                    );
+                    let _ = writeln!(out, "    <general name=\"{name}\" joint=\"{joint}\"{gain}{bias}{common}/>");
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_seed_same_text_other_seed_other_text() {
+        assert_eq!(random_mjcf(7), random_mjcf(7));
+        assert_ne!(random_mjcf(7), random_mjcf(8));
+    }
+
+    #[test]
+    fn models_are_well_formed_xml_with_bodies() {
+        for seed in 0..50 {
+            let xml = random_mjcf(seed);
+            let doc = roxmltree::Document::parse(&xml).unwrap_or_else(|e| panic!("seed {seed}: {e}\n{xml}"));
+            assert!(doc.descendants().any(|n| n.has_tag_name("body")), "seed {seed}");
+        }
+    }
+}

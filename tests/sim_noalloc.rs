@@ -1,0 +1,141 @@
+//! No heap allocation inside a step: a counting global allocator (this test
+//! binary's own) counts what the current thread allocates while `forward`
+//! and `step` run, for every integrator.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use mxt_compiler::scene::{Actuator, BiasType, Body, GainType, Geom, GeomType, Integrator, Joint, JointType, Scene};
+use mxt_sim::{Data, Model};
+
+struct Counting;
+
+thread_local! {
+    // Per thread, so tests running in parallel do not count each other.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count_one() {
+    if COUNTING.with(|c| c.get()) {
+        ALLOCATIONS.with(|n| n.set(n.get() + 1));
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count_one();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count_one();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by `f` on this thread.
+fn allocations_in(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.with(|n| n.get());
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.with(|n| n.get()) - before
+}
+
+/// A free torso with a ball limb, a hinge chain, a standalone free body, a
+/// mocap body and actuators of every kind: every stage has work to do.
+fn scene(integrator: Integrator) -> Scene {
+    let mut s = Scene::new("noalloc");
+    s.option.integrator = integrator;
+    s.option.flags.contact = false;
+    s.option.flags.limit = false;
+    let mut torso = Body::new("torso", 0);
+    torso.pos = [0.0, 0.0, 1.0];
+    torso.joints.push(Joint::new("root", JointType::Free));
+    torso.geoms.push(Geom::new(GeomType::Sphere, [0.1, 0.0, 0.0]));
+    let t = s.push_body(torso);
+    let mut limb = Body::new("limb", t);
+    limb.pos = [0.2, 0.0, 0.0];
+    let mut ball = Joint::new("ball", JointType::Ball);
+    ball.damping = 0.2;
+    ball.stiffness = 0.5;
+    limb.joints.push(ball);
+    let mut cap = Geom::new(GeomType::Capsule, [0.03, 0.0, 0.0]);
+    cap.fromto = Some([0.0, 0.0, 0.0, 0.3, 0.0, 0.0]);
+    limb.geoms.push(cap);
+    let l = s.push_body(limb);
+    let mut fore = Body::new("fore", l);
+    fore.pos = [0.3, 0.0, 0.0];
+    let mut hinge = Joint::new("knee", JointType::Hinge);
+    hinge.axis = [0.0, 1.0, 0.0];
+    hinge.damping = 0.3;
+    hinge.armature = 0.01;
+    fore.joints.push(hinge);
+    let mut slide = Joint::new("piston", JointType::Slide);
+    slide.stiffness = 1.0;
+    fore.joints.push(slide);
+    fore.geoms.push(Geom::new(GeomType::Box, [0.1, 0.03, 0.03]));
+    s.push_body(fore);
+    let mut spinner = Body::new("spinner", 0);
+    spinner.pos = [1.0, 0.0, 1.0];
+    spinner.joints.push(Joint::new("spin", JointType::Free));
+    spinner.geoms.push(Geom::new(GeomType::Ellipsoid, [0.2, 0.1, 0.05]));
+    s.push_body(spinner);
+    let mut mocap = Body::new("target", 0);
+    mocap.mocap = true;
+    mocap.geoms.push(Geom::new(GeomType::Sphere, [0.05, 0.0, 0.0]));
+    s.push_body(mocap);
+    s.actuators.push(Actuator::motor("motor", "knee", 1.0));
+    let mut servo = Actuator::motor("servo", "piston", 1.0);
+    servo.gainprm[0] = 2.0;
+    servo.biastype = BiasType::Affine;
+    servo.biasprm[1] = -2.0;
+    servo.biasprm[2] = -0.3;
+    servo.forcelimited = true;
+    servo.forcerange = [-1.0, 1.0];
+    s.actuators.push(servo);
+    let mut general = Actuator::motor("general", "knee", 0.5);
+    general.gaintype = GainType::Affine;
+    general.gainprm[2] = -0.1;
+    general.ctrllimited = true;
+    general.ctrlrange = [-1.0, 1.0];
+    s.actuators.push(general);
+    s
+}
+
+#[test]
+fn forward_and_step_allocate_nothing() {
+    for integrator in [Integrator::Euler, Integrator::ImplicitFast, Integrator::RK4] {
+        let model = Model::from_scene(&scene(integrator)).expect("scene compiles");
+        let mut d = Data::new(&model);
+        d.qvel.iter_mut().enumerate().for_each(|(i, v)| *v = 0.3 * (i as f64 - 2.0));
+        d.ctrl.copy_from_slice(&[0.5, -0.2, 2.0]);
+        d.xfrc_applied[6 + 2] = 1.0;
+        let n = allocations_in(|| mxt_sim::forward(&model, &mut d));
+        assert_eq!(n, 0, "{integrator:?}: forward allocated {n} times");
+        let n = allocations_in(|| {
+            for _ in 0..50 {
+                mxt_sim::step(&model, &mut d);
+            }
+        });
+        assert_eq!(n, 0, "{integrator:?}: 50 steps allocated {n} times");
+        assert!(d.qpos.iter().all(|x| x.is_finite()), "{integrator:?}: state stays finite");
+        assert!(d.time > 0.0);
+    }
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    // Guards the test above against a counter that never counts.
+    let n = allocations_in(|| {
+        let v: Vec<u64> = (0..100).collect();
+        std::hint::black_box(v);
+    });
+    assert!(n >= 1);
+}
