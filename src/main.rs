@@ -24,6 +24,8 @@ enum Command {
     Divisions,
     /// Read MJCF models and write re-emitted MJCF and MTG schema files.
     Import(cmd::import::Args),
+    /// Import MetaMorph unimal MJCF files: write each agent's MJCF and MTG schema.
+    ImportUnimal(cmd::import_unimal::Args),
     /// Run the forward dynamics on one state and print or write MuJoCo-named fields.
     Forward(cmd::forward::Args),
     /// Step a model under seeded random controls.
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::List(args) => cmd::list::run_list(args),
         Command::Divisions => cmd::list::run_divisions(),
         Command::Import(args) => cmd::import::run(args),
+        Command::ImportUnimal(args) => cmd::import_unimal::run(args),
         Command::Forward(args) => cmd::forward::run(args),
         Command::Step(args) => cmd::step::run(args),
         Command::Parity(args) => cmd::parity::run(args),

@@ -3,6 +3,7 @@
 pub mod compile;
 pub mod forward;
 pub mod import;
+pub mod import_unimal;
 pub mod list;
 pub mod parity;
 pub mod step;
