@@ -32,6 +32,8 @@ enum Command {
     Step(cmd::step::Args),
     /// Compare every pipeline stage with the MuJoCo oracle and print a table.
     Parity(cmd::parity::Args),
+    /// Benchmarks against MuJoCo measured in the same run (`bench compile`).
+    Bench(cmd::bench::Args),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +47,7 @@ fn main() -> ExitCode {
         Command::Forward(args) => cmd::forward::run(args),
         Command::Step(args) => cmd::step::run(args),
         Command::Parity(args) => cmd::parity::run(args),
+        Command::Bench(args) => cmd::bench::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,184 @@
+//! `mxt bench compile`: how long mxt takes to compile the procedural catalogue
+//! (scene composition + MJCF + URDF + MTG) against how long MuJoCo takes to
+//! compile the same MJCF (`MjModel.from_xml_string`), both measured in this
+//! run. MuJoCo's side runs `tests/oracle/bench_compile.py` (embedded) under
+//! the oracle Python.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use mxt_compiler::atomic::write_atomic;
+use mxt_compiler::catalogue::{Catalogue, Morphology};
+use mxt_compiler::{compose, mjcf, mtg, urdf};
+
+/// MuJoCo's side of the benchmark.
+const BENCH_PY: &str = include_str!("../../tests/oracle/bench_compile.py");
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub what: What,
+}
+
+#[derive(clap::Subcommand)]
+pub enum What {
+    /// Compile the procedural catalogue with mxt and with MuJoCo; print both and the ratio.
+    Compile(CompileArgs),
+}
+
+#[derive(clap::Args)]
+pub struct CompileArgs {
+    /// Timed rounds per side (each round compiles every environment).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+    /// Only these environments (default: every procedural catalogue environment).
+    #[arg(long, num_args = 1..)]
+    pub envs: Vec<String>,
+    /// Python with mujoco 4.0.1 (default: $MXT_ORACLE_PYTHON, else ./.venv/bin/python from `scripts/test`).
+    #[arg(long)]
+    pub python: Option<PathBuf>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.what {
+        What::Compile(a) => run_compile(a),
+    }
+}
+
+/// The three artefacts of one environment, in memory.
+fn emit(catalogue: &Catalogue, name: &str) -> anyhow::Result<[String; 3]> {
+    let scene = compose::compile_env_in(catalogue, name)?;
+    let xml = mjcf::write_mjcf(&scene);
+    let urdf = urdf::write_urdf(&scene)?;
+    let graph = mtg::build_mtg(&scene)?.to_json();
+    Ok([xml, urdf, graph])
+}
+
+fn python_path(given: Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    let p = given
+        .or_else(|| std::env::var_os("MXT_ORACLE_PYTHON").filter(|p| !p.is_empty()).map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from(".venv/bin/python"));
+    if !p.exists() {
+        bail!("no oracle Python at {}: run `scripts/test` (it builds .venv) or pass --python", p.display());
+    }
+    Ok(p)
+}
+
+fn ms(d: Duration) -> String {
+    format!("{:.1} ms", d.as_secs_f64() * 1e3)
+}
+
+/// (min, median) of the rounds.
+fn summary(rounds: &[Duration]) -> (Duration, Duration) {
+    let mut v = rounds.to_vec();
+    v.sort();
+    (v[0], v[v.len() / 2])
+}
+
+fn run_compile(args: CompileArgs) -> anyhow::Result<()> {
+    if args.repeat == 0 {
+        bail!("--repeat must be at least 1");
+    }
+    let python = python_path(args.python)?;
+    let start = Instant::now();
+    let catalogue = Catalogue::load()?;
+    let catalogue_load = start.elapsed();
+    let names: Vec<String> = if args.envs.is_empty() {
+        catalogue
+            .entries()
+            .iter()
+            .filter(|e| matches!(e.spec.morphology, Morphology::Procedural(_)))
+            .map(|e| e.name().to_string())
+            .collect()
+    } else {
+        for n in &args.envs {
+            catalogue.entry(n)?;
+        }
+        args.envs.clone()
+    };
+    if names.is_empty() {
+        bail!("no procedural environments to compile");
+    }
+
+    // Warm-up round; its MJCF is what MuJoCo compiles.
+    let mut xmls = Vec::with_capacity(names.len());
+    for name in &names {
+        let [xml, _, _] = emit(&catalogue, name).with_context(|| format!("compiling {name}"))?;
+        xmls.push(xml);
+    }
+    let mut ours = Vec::with_capacity(args.repeat);
+    for _ in 0..args.repeat {
+        let t = Instant::now();
+        for name in &names {
+            std::hint::black_box(emit(&catalogue, name)?);
+        }
+        ours.push(t.elapsed());
+    }
+    // One more round that also writes the files, as `mxt compile` does.
+    let dir = std::env::temp_dir().join(format!("mxt-bench-compile-{}", std::process::id()));
+    let t = Instant::now();
+    for name in &names {
+        for (ext, text) in ["xml", "urdf", "mtg.json"].iter().zip(emit(&catalogue, name)?) {
+            write_atomic(&dir.join(format!("{name}.{ext}")), text.as_bytes())?;
+        }
+    }
+    let with_files = t.elapsed();
+    let _ = std::fs::remove_dir_all(&dir);
+
+    let theirs = mujoco_rounds(&python, &xmls, args.repeat)?;
+    let (our_min, our_med) = summary(&ours);
+    let (their_min, their_med) = summary(&theirs.1);
+    let label_mujoco = format!("MuJoCo {}: MjModel.from_xml_string", theirs.0);
+    println!("compile benchmark: {} procedural environments, {} timed rounds per side", names.len(), args.repeat);
+    println!("  {:<46} {}", "catalogue load (once)", ms(catalogue_load));
+    println!("  {:<46} {} min, {} median", "mxt: compose + MJCF + URDF + MTG (in memory)", ms(our_min), ms(our_med));
+    println!("  {:<46} {} (one round)", "mxt: the same + atomic file writes", ms(with_files));
+    println!("  {:<46} {} min, {} median", label_mujoco, ms(their_min), ms(their_med));
+    println!(
+        "  ratio MuJoCo time / mxt time: {:.2} (min), {:.2} (median)",
+        their_min.as_secs_f64() / our_min.as_secs_f64().max(1e-12),
+        their_med.as_secs_f64() / our_med.as_secs_f64().max(1e-12)
+    );
+    Ok(())
+}
+
+/// MuJoCo's version and its timed rounds over `xmls`.
+fn mujoco_rounds(python: &PathBuf, xmls: &[String], repeat: usize) -> anyhow::Result<(String, Vec<Duration>)> {
+    let mut child = Command::new(python)
+        .arg("-c")
+        .arg(BENCH_PY)
+        .current_dir(std::env::temp_dir())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("starting {}", python.display()))?;
+    let request = serde_json::json!({"xmls": xmls, "repeat": repeat}).to_string();
+    {
+        let mut stdin = child.stdin.take().context("python stdin")?;
+        stdin.write_all(request.as_bytes()).context("sending the models to python")?;
+    }
+    let out = child.wait_with_output().context("waiting for python")?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("MuJoCo benchmark output is not JSON: {text}"))?;
+    if let Some(e) = v.get("error").and_then(|e| e.as_str()) {
+        bail!("MuJoCo benchmark: {e}");
+    }
+    if !out.status.success() {
+        bail!("MuJoCo benchmark exited with {}", out.status);
+    }
+    let version = v["mujoco"].as_str().unwrap_or("?").to_string();
+    let rounds: Vec<Duration> = v["rounds"]
+        .as_array()
+        .context("MuJoCo benchmark output lacks rounds")?
+        .iter()
+        .map(|r| r.as_f64().map(Duration::from_secs_f64).context("round is not a number"))
+        .collect::<anyhow::Result<_>>()?;
+    if rounds.len() != repeat {
+        bail!("MuJoCo benchmark returned {} rounds, asked for {repeat}", rounds.len());
+    }
+    Ok((version, rounds))
+}
