@@ -548,8 +548,8 @@ fn options(o: &scene::SimOptions) -> Options {
     set(f.eulerdamp, disable::EULERDAMP);
     set(f.autoreset, disable::AUTORESET);
     set(f.nativeccd, disable::NATIVECCD);
-    set(!f.island, disable::ISLAND);
-    set(!f.multiccd, disable::MULTICCD);
+    set(f.island, disable::ISLAND);
+    set(f.multiccd, disable::MULTICCD);
     let mut en = 0;
     if f.override_ {
         en |= enable::OVERRIDE;
