@@ -7,7 +7,7 @@
 
 use mxt_policy::ppo::dist::{density, entropy_t, log_prob, log_prob_t, scale_of, split, tanh_log_det_jacobian};
 use mxt_policy::ppo::toy::PointMass;
-use mxt_policy::ppo::{evaluate_with, run, Envs, Ppo, PpoConfig, RunFiles};
+use mxt_policy::ppo::{evaluate_with, run, Envs, Ppo, PpoConfig, RunFiles, RunOptions};
 use mxt_policy::rng::Rng;
 use mxt_policy::{Cpu, CpuTrain};
 
@@ -93,13 +93,14 @@ fn resumed_run_continues_bit_for_bit() {
     config.eval_episodes = 16;
     let per_update = config.steps_per_update();
     let dev = Default::default();
-    let go = |out: &std::path::Path, updates: u64, resume: bool| {
+    let go_with = |out: &std::path::Path, updates: u64, opts: RunOptions| {
         let mut c = config.clone();
         c.total_steps = updates * per_update;
         let mut envs = PointMass::new(c.num_envs, HORIZON);
         let mut eval_envs = PointMass::new(16, HORIZON);
-        run::<CpuTrain, _, _>(&mut envs, Some(&mut eval_envs), &c, serde_json::json!({"env": "toy"}), out, resume, false, &dev).unwrap()
+        run::<CpuTrain, _, _>(&mut envs, Some(&mut eval_envs), &c, serde_json::json!({"env": "toy"}), out, &opts, &dev).unwrap()
     };
+    let go = |out: &std::path::Path, updates: u64, resume: bool| go_with(out, updates, RunOptions { resume, ..Default::default() });
     let straight = go(&a, 4, false);
     let first = go(&b, 2, false);
     assert_eq!(first.updates, 2);
@@ -110,6 +111,14 @@ fn resumed_run_continues_bit_for_bit() {
     let (fa, fb) = (RunFiles::in_dir(&a), RunFiles::in_dir(&b));
     let (ca, cb) = (std::fs::read(&fa.checkpoint).unwrap(), std::fs::read(&fb.checkpoint).unwrap());
     assert!(ca == cb, "checkpoints differ after resume");
+    // A run out of time stops at its first checkpoint (every 2 updates) and resumes bit for bit.
+    let limited = dir.join("limited");
+    let zero = RunOptions { time_limit: Some(std::time::Duration::ZERO), ..Default::default() };
+    let stopped = go_with(&limited, 4, zero);
+    assert!(stopped.stopped_early && stopped.updates == 2, "stopped after {} updates (early: {})", stopped.updates, stopped.stopped_early);
+    let finished = go_with(&limited, 4, RunOptions { resume: true, ..Default::default() });
+    assert!(!finished.stopped_early && finished.updates == 4);
+    assert!(std::fs::read(RunFiles::in_dir(&limited).checkpoint).unwrap() == ca, "a time-limited run resumed differently");
     // The learning curves agree except for the timing columns (10: env steps/s, 11: SGD seconds).
     let strip = |p: &std::path::Path| -> Vec<Vec<String>> {
         std::fs::read_to_string(p)

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use mxt_policy::backend::BackendKind;
 use mxt_policy::ppo::toy::PointMass;
-use mxt_policy::ppo::{run as run_ppo, Envs, Ppo, PpoConfig, RunFiles, RunSummary};
+use mxt_policy::ppo::{run as run_ppo, Envs, Ppo, PpoConfig, RunFiles, RunOptions, RunSummary};
 use mxt_policy::CpuTrain;
 
 /// The toy environment's name.
@@ -46,6 +46,19 @@ pub struct Args {
     /// Adam learning rate.
     #[arg(long)]
     pub lr: Option<f64>,
+    /// Progress bonus per unit of normalized distance gained (PPO's
+    /// `progress_reward`, potential-based shaping; 0: the original's reward).
+    #[arg(long)]
+    pub progress_reward: Option<f64>,
+    /// Rewards are multiplied by this in the loss (the original's 1).
+    #[arg(long)]
+    pub reward_scaling: Option<f64>,
+    /// Entropy bonus weight (the original's 0.01).
+    #[arg(long)]
+    pub entropy_cost: Option<f64>,
+    /// Standardize advantages per minibatch (newer Brax's default; off in the original).
+    #[arg(long)]
+    pub normalize_advantage: bool,
     /// Checkpoint (and environment re-reset) every N updates.
     #[arg(long)]
     pub checkpoint_every: Option<u64>,
@@ -61,6 +74,10 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Stop (checkpoint, evaluation, summary) at the first checkpoint after
+    /// this many seconds; `--resume` continues the run bit-identically.
+    #[arg(long)]
+    pub time_limit: Option<f64>,
     /// Learner backend: ndarray (CPU) or wgpu (GPU; needs a build with `--features gpu`).
     /// The environments always step on the CPU; checkpoints are the same on both.
     #[arg(long, default_value = "ndarray")]
@@ -93,6 +110,16 @@ fn config(args: &Args) -> anyhow::Result<PpoConfig> {
         }
         c.adam.lr = lr;
     }
+    if let Some(w) = args.progress_reward {
+        c.progress_reward = w;
+    }
+    if let Some(k) = args.reward_scaling {
+        c.reward_scaling = k;
+    }
+    if let Some(k) = args.entropy_cost {
+        c.entropy_cost = k;
+    }
+    c.normalize_advantage |= args.normalize_advantage;
     if let Some(k) = args.checkpoint_every {
         c.checkpoint_every = k;
     }
@@ -108,12 +135,14 @@ fn config(args: &Args) -> anyhow::Result<PpoConfig> {
     Ok(c)
 }
 
+fn options(args: &Args) -> RunOptions {
+    RunOptions { resume: args.resume, progress: !args.quiet, time_limit: args.time_limit.map(std::time::Duration::from_secs_f64) }
+}
+
 fn train<E: Envs>(train: &mut E, eval: &mut E, c: &PpoConfig, args: &Args) -> anyhow::Result<RunSummary> {
     let info = serde_json::json!({ "env": args.env });
     match BackendKind::parse(&args.backend)? {
-        BackendKind::NdArray => {
-            Ok(run_ppo::<CpuTrain, E, E>(train, Some(eval), c, info, &args.out, args.resume, !args.quiet, &Default::default())?)
-        }
+        BackendKind::NdArray => Ok(run_ppo::<CpuTrain, E, E>(train, Some(eval), c, info, &args.out, &options(args), &Default::default())?),
         BackendKind::Wgpu => train_wgpu(train, eval, c, info, args),
     }
 }
@@ -122,7 +151,7 @@ fn train<E: Envs>(train: &mut E, eval: &mut E, c: &PpoConfig, args: &Args) -> an
 fn train_wgpu<E: Envs>(train: &mut E, eval: &mut E, c: &PpoConfig, info: serde_json::Value, args: &Args) -> anyhow::Result<RunSummary> {
     let (device, label) = mxt_policy::backend::gpu_device()?;
     eprintln!("wgpu device: {label}");
-    Ok(run_ppo::<mxt_policy::GpuTrain, E, E>(train, Some(eval), c, info, &args.out, args.resume, !args.quiet, &device)?)
+    Ok(run_ppo::<mxt_policy::GpuTrain, E, E>(train, Some(eval), c, info, &args.out, &options(args), &device)?)
 }
 
 #[cfg(not(feature = "gpu"))]
@@ -176,7 +205,7 @@ mod sim {
     pub fn train_sim(c: &PpoConfig, args: &Args) -> anyhow::Result<RunSummary> {
         let scene = mxt_unimal::env_scene(&args.env)?;
         let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
-        let mut envs = SimEnvs::new(&scene, &cfg, c.num_envs)?;
+        let mut envs = SimEnvs::new(&scene, &cfg, c.num_envs)?.with_progress_reward(c.progress_reward);
         let mut eval = SimEnvs::new(&scene, &cfg, c.eval_episodes)?;
         train(&mut envs, &mut eval, c, args)
     }

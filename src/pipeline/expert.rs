@@ -14,7 +14,7 @@ use anyhow::{bail, Context};
 use mxt_compiler::scene::Scene;
 use mxt_policy::ppo::sim::{SimEnvs, PPO_OBS_CONFIG};
 use mxt_policy::ppo::trainer::load_expert;
-use mxt_policy::ppo::{Expert, PpoConfig, RunFiles, RunSummary};
+use mxt_policy::ppo::{Expert, PpoConfig, RunFiles, RunOptions, RunSummary};
 use mxt_policy::{Cpu, CpuTrain};
 use mxt_sim::env::{Env, EnvConfig};
 
@@ -66,6 +66,13 @@ pub fn ppo_config(stage: &ExpertStage, seed: u64) -> anyhow::Result<PpoConfig> {
     if let Some(k) = stage.eval_every {
         c.eval_every = k;
     }
+    if let Some(w) = stage.progress_reward {
+        c.progress_reward = w;
+    }
+    if let Some(k) = stage.reward_scaling {
+        c.reward_scaling = k;
+    }
+    c.normalize_advantage |= stage.normalize_advantage;
     // PPO's periodic evaluations use at most one copy per training environment.
     c.eval_episodes = stage.eval_episodes.min(c.num_envs.max(1));
     c.seed = seed;
@@ -90,11 +97,12 @@ pub fn train(
 ) -> anyhow::Result<RunSummary> {
     let c = ppo_config(stage, seed)?;
     let template = expert_env(scene, episode_length)?;
-    let mut envs = SimEnvs::from_envs(vec![template.clone(); c.num_envs])?;
+    let mut envs = SimEnvs::from_envs(vec![template.clone(); c.num_envs])?.with_progress_reward(c.progress_reward);
     let mut eval = SimEnvs::from_envs(vec![template; c.eval_episodes])?;
     let info = run_info(&scene.model);
     let resume = RunFiles::in_dir(dir).checkpoint.exists();
-    Ok(mxt_policy::ppo::run::<CpuTrain, _, _>(&mut envs, Some(&mut eval), &c, info, dir, resume, progress, &Default::default())?)
+    let opts = RunOptions { resume, progress, time_limit: None };
+    Ok(mxt_policy::ppo::run::<CpuTrain, _, _>(&mut envs, Some(&mut eval), &c, info, dir, &opts, &Default::default())?)
 }
 
 /// The checkpoint of the expert of `env` under `experts`.

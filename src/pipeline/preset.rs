@@ -61,6 +61,15 @@ pub struct ExpertStage {
     pub checkpoint_every: Option<u64>,
     #[serde(default)]
     pub eval_every: Option<u64>,
+    /// `mxt train-expert --progress-reward`.
+    #[serde(default)]
+    pub progress_reward: Option<f64>,
+    /// `mxt train-expert --reward-scaling`.
+    #[serde(default)]
+    pub reward_scaling: Option<f64>,
+    /// `mxt train-expert --normalize-advantage`.
+    #[serde(default)]
+    pub normalize_advantage: bool,
     /// Episodes of the expert evaluation stage (normalized final distance).
     pub eval_episodes: usize,
 }

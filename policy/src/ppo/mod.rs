@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::optim::{AdamConfig, Clip};
 
 pub use eval::{evaluate, evaluate_with, EvalResult, Expert};
-pub use trainer::{run, Ppo, RunFiles, RunSummary};
+pub use trainer::{run, Ppo, RunFiles, RunOptions, RunSummary};
 
 /// What one batched step returns, one entry per environment.
 ///
@@ -97,6 +97,15 @@ pub struct PpoConfig {
     pub normalize_observations: bool,
     /// Standardize advantages per minibatch (newer Brax; off in the original).
     pub normalize_advantage: bool,
+    /// Weight of the progress bonus the simulated environments add to the
+    /// task reward (`SimEnvs`): `w x (d_before - d_after)` per step, with `d`
+    /// the paper's normalized distance, so approaching a goal from `d_max` to
+    /// `d_min` earns `w` in total whatever the task's scale. It is
+    /// potential-based shaping (Ng et al. 1999, potential `-w d`), which keeps
+    /// the task's optimal behaviour; 0 is the original's reward. docs/ppo.md
+    /// says why experts use it.
+    #[serde(default)]
+    pub progress_reward: f64,
     /// Adam and gradient clipping (lr 3e-4, element-wise clip 0.1).
     pub adam: AdamConfig,
     /// Policy MLP hidden sizes (Brax: 4 x 32, swish).
@@ -135,6 +144,7 @@ impl PpoConfig {
             reward_scaling: 1.0,
             normalize_observations: true,
             normalize_advantage: false,
+            progress_reward: 0.0,
             adam: AdamConfig { lr: 3e-4, beta1: 0.9, beta2: 0.999, eps: 1e-8, clip: Clip::Value(0.1) },
             policy_hidden: vec![32; 4],
             value_hidden: vec![256; 5],
@@ -206,6 +216,9 @@ impl PpoConfig {
         let not_positive = !(self.clip_epsilon > 0.0) || !(self.min_std > 0.0) || !(self.adam.lr > 0.0);
         if not_positive {
             return bad("clip_epsilon, min_std and the learning rate must be positive".into());
+        }
+        if !self.progress_reward.is_finite() || !self.reward_scaling.is_finite() || !self.entropy_cost.is_finite() {
+            return bad("progress_reward, reward_scaling and entropy_cost must be finite".into());
         }
         if self.eval_episodes == 0 {
             return bad("eval_episodes must be positive".into());

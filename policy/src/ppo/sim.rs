@@ -10,6 +10,10 @@
 //! advantage for it). `reset(seed)` rebuilds the [`VecEnv`] under that seed,
 //! so the episode seeds after a reset depend on the seed only, not on how
 //! many episodes ran before (what bit-identical resume needs).
+//!
+//! With [`SimEnvs::with_progress_reward`] each step's reward also gets
+//! `w x (d_before - d_after)` in normalized distance (PPO's
+//! `progress_reward`); at an episode's end `d_after` is its last state's.
 
 use mxt_compiler::scene::Scene;
 use mxt_compiler::{Error, Result};
@@ -26,6 +30,9 @@ pub struct SimEnvs {
     obs_dim: usize,
     action_dim: usize,
     actions: Vec<Vec<f64>>,
+    progress_reward: f64,
+    /// Normalized distance of every environment's current state.
+    distance: Vec<f64>,
 }
 
 impl SimEnvs {
@@ -54,7 +61,15 @@ impl SimEnvs {
             ));
         }
         let n = envs.len();
-        Ok(SimEnvs { vec: VecEnv::from_envs(envs, 0)?, obs_dim, action_dim, actions: vec![vec![0.0; action_dim]; n] })
+        let vec = VecEnv::from_envs(envs, 0)?;
+        let distance = vec.envs().iter().map(Env::normalized_distance).collect();
+        Ok(SimEnvs { vec, obs_dim, action_dim, actions: vec![vec![0.0; action_dim]; n], progress_reward: 0.0, distance })
+    }
+
+    /// Adds `w x (d_before - d_after)` (normalized distance) to every step's reward.
+    pub fn with_progress_reward(mut self, w: f64) -> SimEnvs {
+        self.progress_reward = w;
+        self
     }
 
     /// The simulator batch.
@@ -88,6 +103,7 @@ impl Envs for SimEnvs {
         // Env::reset restores the model's reference state, so the clones'
         // current state does not matter.
         self.vec = VecEnv::from_envs(self.vec.envs().to_vec(), seed)?;
+        self.distance = self.vec.envs().iter().map(Env::normalized_distance).collect();
         Ok(self.flat_obs())
     }
 
@@ -104,14 +120,53 @@ impl Envs for SimEnvs {
             EnvStep { obs: self.flat_obs(), reward: vec![0.0; n], done: vec![false; n], truncated: vec![false; n], distance: vec![0.0; n] };
         for (i, s) in steps.iter().enumerate() {
             let ended = self.vec.ended()[i].as_ref();
-            out.reward[i] = s.reward;
             out.done[i] = ended.is_some() || s.terminated || s.truncated;
             out.truncated[i] = out.done[i] && !s.terminated;
-            out.distance[i] = match ended {
-                Some(end) => end.normalized_distance,
-                None => self.vec.env(i).normalized_distance(),
-            };
+            let now = self.vec.env(i).normalized_distance();
+            out.distance[i] = ended.map_or(now, |end| end.normalized_distance);
+            // A diverged step has no meaningful distance; it earns no progress.
+            let progress = if out.distance[i].is_finite() { self.distance[i] - out.distance[i] } else { 0.0 };
+            out.reward[i] = s.reward + self.progress_reward * progress;
+            self.distance[i] = now;
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn envs(w: f64) -> SimEnvs {
+        let scene = mxt_compiler::compose::compile_env("ant_touch_4").expect("catalogue env");
+        let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
+        // Short episodes, so that the bonus is also checked across auto-resets.
+        let mut env = Env::new(&scene, &cfg).expect("env");
+        env.set_episode_length(6);
+        SimEnvs::from_envs(vec![env; 2]).expect("envs").with_progress_reward(w)
+    }
+
+    #[test]
+    fn progress_bonus_is_the_weighted_drop_in_normalized_distance() {
+        let (mut plain, mut shaped) = (envs(0.0), envs(50.0));
+        plain.reset(7).unwrap();
+        shaped.reset(7).unwrap();
+        let mut before: Vec<f64> = shaped.vec_env().envs().iter().map(Env::normalized_distance).collect();
+        let actions: Vec<f64> = (0..2 * plain.action_dim()).map(|k| ((k as f64) * 0.7).sin()).collect();
+        let (mut moved, mut ends) = (0.0, 0);
+        for _ in 0..20 {
+            let a = plain.step(&actions).unwrap();
+            let b = shaped.step(&actions).unwrap();
+            assert_eq!(a.obs, b.obs, "shaping must not change the dynamics");
+            for (i, &was) in before.iter().enumerate() {
+                let gained = was - b.distance[i];
+                assert!((b.reward[i] - a.reward[i] - 50.0 * gained).abs() < 1e-12, "env {i}: bonus is not 50 x {gained}");
+                moved += gained.abs();
+                ends += usize::from(b.done[i]);
+            }
+            before = shaped.vec_env().envs().iter().map(Env::normalized_distance).collect();
+        }
+        assert!(moved > 0.0, "the actions never changed the distance, so the test checks nothing");
+        assert!(ends >= 4, "expected episode ends within 20 steps of 6-step episodes, saw {ends}");
     }
 }

@@ -637,6 +637,20 @@ pub fn read_metrics(path: &Path, up_to: u64) -> Result<Vec<MetricRow>> {
     Ok(rows)
 }
 
+/// How [`run`] runs (not part of the training: a resumed run may change them).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RunOptions {
+    /// Continue from the checkpoint in the output directory, if there is one.
+    pub resume: bool,
+    /// Show a progress bar.
+    pub progress: bool,
+    /// Stop at the first checkpoint boundary (`checkpoint_every`) past this
+    /// wall time, with checkpoint, evaluation and summary, for batch jobs
+    /// with a time limit; rerunning with `resume` continues towards
+    /// `total_steps`, bit-identically to an uninterrupted run.
+    pub time_limit: Option<std::time::Duration>,
+}
+
 /// What a run reports at the end (also written to summary.json).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -650,6 +664,12 @@ pub struct RunSummary {
     pub rollout_steps_per_s: f64,
     /// Wall seconds of this process's gradient updates.
     pub sgd_s: f64,
+    /// Wall seconds of this process's training loop (evaluations included).
+    #[serde(default)]
+    pub wall_s: f64,
+    /// The run stopped at `RunOptions::time_limit` before `total_steps`.
+    #[serde(default)]
+    pub stopped_early: bool,
     pub checkpoint: PathBuf,
 }
 
@@ -659,7 +679,7 @@ pub struct RunSummary {
 /// episodes in blue and of deterministic evaluations in red, log scale,
 /// against environment steps), `summary.json`.
 ///
-/// With `resume` and a checkpoint in `out_dir` the run continues from it:
+/// With `opts.resume` and a checkpoint in `out_dir` the run continues from it:
 /// its stored config wins except `total_steps`; `run_info` must match the
 /// stored one. `eval_envs` (any batch size) runs the deterministic
 /// evaluations; without it none are made.
@@ -670,10 +690,11 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
     config: &PpoConfig,
     run_info: serde_json::Value,
     out_dir: &Path,
-    resume: bool,
-    progress: bool,
+    opts: &RunOptions,
     device: &B::Device,
 ) -> Result<RunSummary> {
+    let started = Instant::now();
+    let resume = opts.resume;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let files = RunFiles::in_dir(out_dir);
     let mut ppo = if resume && files.checkpoint.exists() {
@@ -696,7 +717,7 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
         metrics.clear();
     }
     let total_updates = ppo.config.total_updates();
-    let bar = if progress {
+    let bar = if opts.progress {
         indicatif::ProgressBar::new(total_updates * ppo.config.steps_per_update())
     } else {
         indicatif::ProgressBar::hidden()
@@ -714,12 +735,18 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
     let every = |n: u64, k: u64| n > 0 && k.is_multiple_of(n);
     let (mut rollout_s, mut rollout_steps, mut sgd_s) = (0.0, 0u64, 0.0);
     let mut last_eval = None;
+    let mut stopped_early = false;
     while ppo.update < total_updates {
         let rec = ppo.train_update(envs)?;
         rollout_s += rec.rollout_s;
         rollout_steps += ppo.config.steps_per_update();
         sgd_s += rec.sgd_s;
-        let last = rec.update == total_updates;
+        // Stopping only at checkpoint boundaries keeps a resumed run bit-identical
+        // to an uninterrupted one (the environments are re-reset there).
+        stopped_early = rec.update < total_updates
+            && opts.time_limit.is_some_and(|t| started.elapsed() >= t)
+            && (ppo.config.checkpoint_every == 0 || every(ppo.config.checkpoint_every, rec.update));
+        let last = rec.update == total_updates || stopped_early;
         let eval = match eval_envs.as_deref_mut() {
             Some(ev) if every(ppo.config.eval_every, rec.update) || last => {
                 Some(ppo.expert().evaluate(ev, ppo.config.eval_episodes, eval_seed, true, EVAL_MAX_STEPS)?)
@@ -749,6 +776,9 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
         if every(ppo.config.checkpoint_every, rec.update) || last {
             save(&ppo, &metrics)?;
         }
+        if stopped_early {
+            break;
+        }
     }
     bar.finish_and_clear();
     if metrics.last().map(|m| m.update) != Some(ppo.update) || !files.checkpoint.exists() {
@@ -762,6 +792,8 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
         eval: last_eval,
         rollout_steps_per_s: rollout_steps as f64 / f64::max(rollout_s, 1e-9),
         sgd_s,
+        wall_s: started.elapsed().as_secs_f64(),
+        stopped_early,
         checkpoint: files.checkpoint.clone(),
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| Error::invalid("summary", e.to_string()))?;
