@@ -93,6 +93,15 @@ fn micro_pipeline_runs_to_a_report_resumes_and_collect_is_deterministic() {
     }
     let before: Vec<SystemTime> = kept.iter().map(|p| mtime(p)).collect();
 
+    // `mxt eval` runs a PPO expert on its environment and refuses it on another body.
+    let expert = run.join("experts/ant_reach_2/expert.mxtppo");
+    let e = expert.to_str().unwrap();
+    let text = ok(&["eval", "--envs", "ant_reach_2", "--policy", e, "--episodes", "2", "--episode-length", "10"]);
+    assert!(text.contains("ant_reach_2") && text.contains("normalized final distance"), "{text}");
+    let wrong = mxt(&["eval", "--envs", "worm_touch_3", "--policy", e, "--episodes", "1", "--episode-length", "5"]);
+    let err = String::from_utf8_lossy(&wrong.stderr);
+    assert!(!wrong.status.success() && err.contains("worm_touch_3") && err.contains("expert was trained on"), "{err}");
+
     // Without --resume an existing run directory is refused.
     let refused = mxt(&["pipeline", "--preset", p, "--out", r, "--quiet"]);
     assert!(!refused.status.success());

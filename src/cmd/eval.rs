@@ -4,16 +4,15 @@
 //! and the mean return, then the division's means (docs/env.md).
 //!
 //! A checkpoint (`mxt train-bc` output) is run on the CPU (burn ndarray) with
-//! its own observation config and history; `zero` and `random` (uniform in
-//! each actuator's ctrlrange) read `--obs`.
+//! its own observation config and history; a PPO expert (`expert.mxtppo`)
+//! deterministically on the flat observation it was trained on; `zero` and
+//! `random` (uniform in each actuator's ctrlrange) read `--obs`.
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use mxt_compiler::catalogue::Catalogue;
-use mxt_policy::infer::Inference;
 use mxt_sim::env::eval::{self, DivisionEval};
 use mxt_sim::env::{Env, EnvConfig};
 use mxt_sim::rng::Rng;
@@ -63,12 +62,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "zero" => Policy::Zero,
         "random" => Policy::Random(Rng::new(args.seed)),
         path => {
-            let path = PathBuf::from(path);
-            if !path.exists() {
-                bail!("--policy {}: no such checkpoint (or use zero / random)", path.display());
+            if !PathBuf::from(path).exists() {
+                bail!("--policy {path}: no such checkpoint (or use zero / random)");
             }
-            let inference = Inference::<mxt_policy::Cpu>::load(&path, &Default::default())?;
-            Policy::Checkpoint { inference: Box::new(inference), graphs: HashMap::new() }
+            Policy::named(path, args.seed)?
         }
     };
     let cfg = policy.env_config(&EnvConfig { obs: args.obs.clone(), ..EnvConfig::default() });

@@ -8,7 +8,11 @@ use std::path::Path;
 use anyhow::Context;
 use mxt_policy::graph::EnvGraph;
 use mxt_policy::infer::Inference;
-use mxt_policy::Cpu;
+use mxt_policy::ppo::trainer::{is_ppo_checkpoint, load_expert};
+use mxt_policy::ppo::Expert;
+use mxt_policy::{Cpu, CpuTrain};
+
+use super::expert::expert_env_config;
 use mxt_sim::env::eval::{evaluate_batched, EnvEval};
 use mxt_sim::env::{Env, EnvConfig};
 use mxt_sim::rng::Rng;
@@ -58,14 +62,23 @@ pub enum Policy {
         inference: Box<Inference<Cpu>>,
         graphs: HashMap<String, EnvGraph>,
     },
+    /// A PPO expert (`mxt train-expert`), deterministic (`tanh(loc)`), on
+    /// the flat observation it was trained on.
+    Expert(Box<Expert<Cpu>>),
 }
 
 impl Policy {
-    /// `zero`, `random` (seeded) or a `mxt train-bc` checkpoint.
+    /// `zero`, `random` (seeded), a `mxt train-bc` checkpoint or a PPO
+    /// expert (`expert.mxtppo`, told apart by its header).
     pub fn named(name: &str, seed: u64) -> anyhow::Result<Policy> {
         Ok(match name {
             "zero" => Policy::Zero,
             "random" => Policy::Random(Rng::derived(seed, "pipeline-random-policy")),
+            path if is_ppo_checkpoint(Path::new(path)) => {
+                let expert =
+                    load_expert::<CpuTrain>(Path::new(path), &Default::default()).with_context(|| format!("loading expert {path}"))?;
+                Policy::Expert(Box::new(expert))
+            }
             path => {
                 let inference =
                     Inference::<Cpu>::load(Path::new(path), &Default::default()).with_context(|| format!("loading policy {path}"))?;
@@ -80,6 +93,7 @@ impl Policy {
             Policy::Checkpoint { inference, .. } => {
                 EnvConfig { obs: inference.config.obs_config.clone(), history: inference.config.history.max(1), frame_skip: 0 }
             }
+            Policy::Expert(_) => expert_env_config(),
             _ => fallback.clone(),
         }
     }
@@ -116,6 +130,27 @@ impl Policy {
                     .collect();
                 let items: Vec<(&EnvGraph, &[f32])> = envs.iter().zip(&obs).map(|(e, o)| (&graphs[e.name()], o.as_slice())).collect();
                 Ok(inference.act(&items)?.into_iter().map(|a| a.into_iter().map(f64::from).collect()).collect())
+            }
+            Policy::Expert(expert) => {
+                // One batched forward pass for all copies.
+                let mut obs = Vec::with_capacity(envs.len() * expert.obs_dim());
+                for e in envs {
+                    if e.flat_obs().len() != expert.obs_dim() || e.action_dim() != expert.action_dim() {
+                        return Err(mxt_compiler::Error::invalid(
+                            format!("environment '{}'", e.name()),
+                            format!(
+                                "{} observations and {} actions; the expert was trained on {} and {}",
+                                e.flat_obs().len(),
+                                e.action_dim(),
+                                expert.obs_dim(),
+                                expert.action_dim()
+                            ),
+                        ));
+                    }
+                    obs.extend_from_slice(e.flat_obs());
+                }
+                let actions = expert.act(&obs, None)?;
+                Ok(actions.chunks_exact(expert.action_dim()).map(<[f64]>::to_vec).collect())
             }
         }
     }

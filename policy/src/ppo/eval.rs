@@ -96,6 +96,11 @@ impl<B: Backend> Expert<B> {
         self.normalizer.dim()
     }
 
+    /// Actions per observation row (half the policy network's outputs).
+    pub fn action_dim(&self) -> usize {
+        self.net.policy.layers.last().map_or(0, |l| l.weight.dims()[1] / 2)
+    }
+
     /// Actions in (-1, 1) for raw observations (`n x obs_dim`): `tanh(loc)`
     /// when `rng` is `None` (deterministic), else `tanh` of a Gaussian sample.
     pub fn act(&self, obs: &[f64], rng: Option<&mut Rng>) -> Result<Vec<f64>> {

@@ -501,6 +501,13 @@ fn parse_header<'a>(bytes: &'a [u8], file: &str) -> Result<(Header, &'a [u8])> {
     Ok((h, &rest[8 + hlen..]))
 }
 
+/// Whether `path` starts like a PPO checkpoint (to tell it from other checkpoints).
+pub fn is_ppo_checkpoint(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; MAGIC.len()];
+    std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == MAGIC
+}
+
 /// Loads the inference part of a PPO checkpoint (networks and normalizer).
 pub fn load_expert<B: AutodiffBackend>(path: &Path, device: &B::Device) -> Result<Expert<B::InnerBackend>> {
     Ok(Ppo::<B>::load(path, device)?.expert())
