@@ -1,4 +1,4 @@
-//! `mxt pipeline --preset tiny|paper|FILE.toml [--out DIR] [--resume] [--stop-after STAGE]`:
+//! `mxt pipeline --preset tiny|proficient|paper|FILE.toml [--out DIR] [--resume] [--stop-after STAGE]`:
 //! compile, train experts, evaluate them, collect datasets, distill, evaluate
 //! the distilled policies and the baselines, write DIR/report.md
 //! (docs/pipeline.md). Every stage is resumable.

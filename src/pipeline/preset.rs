@@ -12,8 +12,11 @@ use mxt_policy::train::SizeOverrides;
 use serde::{Deserialize, Serialize};
 
 /// The presets built into the binary: (name, file text).
-const BUILT_IN: &[(&str, &str)] =
-    &[("tiny", include_str!("../../assets/pipeline/tiny.toml")), ("paper", include_str!("../../assets/pipeline/paper.toml"))];
+const BUILT_IN: &[(&str, &str)] = &[
+    ("tiny", include_str!("../../assets/pipeline/tiny.toml")),
+    ("proficient", include_str!("../../assets/pipeline/proficient.toml")),
+    ("paper", include_str!("../../assets/pipeline/paper.toml")),
+];
 
 /// A whole pipeline run's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
