@@ -102,6 +102,12 @@ fn resumed_run_continues_bit_for_bit() {
     };
     let go = |out: &std::path::Path, updates: u64, resume: bool| go_with(out, updates, RunOptions { resume, ..Default::default() });
     let straight = go(&a, 4, false);
+    // learning.csv adds up to the run's own rollout and update times.
+    let rows = mxt_policy::ppo::trainer::read_metrics(&RunFiles::in_dir(&a).metrics, u64::MAX).unwrap();
+    let (rollout_s, sgd_s) = mxt_policy::ppo::trainer::training_seconds(&rows);
+    let expect_rollout = straight.env_steps as f64 / straight.rollout_steps_per_s;
+    assert!((sgd_s - straight.sgd_s).abs() < 1e-6 * straight.sgd_s.max(1.0), "{sgd_s} vs {}", straight.sgd_s);
+    assert!((rollout_s - expect_rollout).abs() < 1e-3 * expect_rollout, "{rollout_s} vs {expect_rollout}");
     let first = go(&b, 2, false);
     assert_eq!(first.updates, 2);
     let resumed = go(&b, 4, true);

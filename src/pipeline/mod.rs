@@ -94,10 +94,14 @@ pub struct ExpertRecord {
     pub updates: u64,
     /// Wall seconds of the process that finished the training (a resumed run counts only its own part).
     pub wall_s: f64,
-    /// Environment steps per second in rollouts (policy inference included).
+    /// Environment steps per second in rollouts (policy inference included), over all updates.
     pub env_steps_per_s: f64,
+    /// Seconds of gradient updates, over all updates.
     pub sgd_s: f64,
     pub resumed: bool,
+    /// Rollout and update seconds of every update, across resumes (learning.csv).
+    #[serde(default)]
+    pub train_s: f64,
 }
 
 /// An evaluated policy on the preset's environments.
@@ -251,14 +255,18 @@ impl Run<'_> {
             let t0 = Instant::now();
             let s = expert::train(scene, &p.expert, p.seed, p.episode_length, &dir, self.opts.progress)
                 .with_context(|| format!("training the expert of '{name}'"))?;
+            let metrics = mxt_policy::ppo::RunFiles::in_dir(&dir).metrics;
+            let (rollout_s, sgd_s) =
+                mxt_policy::ppo::trainer::training_seconds(&mxt_policy::ppo::trainer::read_metrics(&metrics, s.updates)?);
             let r = ExpertRecord {
                 env: name.clone(),
                 env_steps: s.env_steps,
                 updates: s.updates,
                 wall_s: t0.elapsed().as_secs_f64(),
-                env_steps_per_s: s.rollout_steps_per_s,
-                sgd_s: s.sgd_s,
+                env_steps_per_s: if rollout_s > 0.0 { s.env_steps as f64 / rollout_s } else { s.rollout_steps_per_s },
+                sgd_s,
                 resumed,
+                train_s: rollout_s + sgd_s,
             };
             write_json(&marker, &r)?;
             records.push(r);

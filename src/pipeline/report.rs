@@ -94,15 +94,19 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
         "{} env steps per expert, preset `{}`; evaluation: {} deterministic episodes per environment.\n",
         p.expert.steps, p.expert.preset, p.expert.eval_episodes
     );
-    let _ = writeln!(md, "| environment | env steps | wall time (s) | env steps/s | norm. final distance | success rate |");
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        md,
+        "| environment | env steps | training time (s) | wall time of this run (s) | env steps/s in rollouts | norm. final distance | success rate |"
+    );
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|");
     for x in r.experts {
         let e = r.expert_eval.envs.iter().find(|e| e.env == x.env);
         let _ = writeln!(
             md,
-            "| {} | {} | {}{} | {} | {} | {} |",
+            "| {} | {} | {} | {}{} | {} | {} | {} |",
             x.env,
             x.env_steps,
+            f(x.train_s, 0),
             f(x.wall_s, 1),
             if x.resumed { " (resumed)" } else { "" },
             f(x.env_steps_per_s, 0),
@@ -110,6 +114,10 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
             e.map_or("–".into(), |e| f(e.success_rate, 3)),
         );
     }
+    let _ = writeln!(
+        md,
+        "\nTraining time: rollouts and updates of every update in the expert's learning.csv, across resumed runs (evaluations excluded).\n"
+    );
     let _ = writeln!(md, "\nLearning curves (final distance of training episodes in blue, of deterministic evaluations in red, log scale, against env steps):\n");
     for x in r.experts {
         let src = dir.experts().join(&x.env).join("learning.png");

@@ -658,6 +658,19 @@ pub struct RunOptions {
     pub time_limit: Option<std::time::Duration>,
 }
 
+/// Seconds of rollouts and of gradient updates over every update in `rows`
+/// (learning.csv), whichever processes ran them: a run's training time
+/// across resumes, evaluations excluded.
+pub fn training_seconds(rows: &[MetricRow]) -> (f64, f64) {
+    let mut prev = 0;
+    rows.iter().fold((0.0, 0.0), |(rollout, sgd), r| {
+        let steps = r.env_steps.saturating_sub(prev) as f64;
+        prev = r.env_steps;
+        let dr = if r.env_steps_per_s > 0.0 { steps / r.env_steps_per_s } else { 0.0 };
+        (rollout + dr, sgd + if r.sgd_s.is_finite() { r.sgd_s } else { 0.0 })
+    })
+}
+
 /// What a run reports at the end (also written to summary.json).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
