@@ -12,6 +12,9 @@ use mxt_policy::ppo::toy::PointMass;
 use mxt_policy::ppo::{run as run_ppo, Envs, Ppo, PpoConfig, RunFiles, RunOptions, RunSummary};
 use mxt_policy::CpuTrain;
 
+use crate::pipeline::expert;
+use crate::pipeline::preset::ExpertStage;
+
 /// The toy environment's name.
 const TOY: &str = "toy:point_mass";
 
@@ -85,52 +88,30 @@ pub struct Args {
 }
 
 fn config(args: &Args) -> anyhow::Result<PpoConfig> {
-    let mut c = match args.preset.as_str() {
-        "cpu" => PpoConfig::cpu(),
-        "brax" => PpoConfig::brax(),
-        other => anyhow::bail!("--preset '{other}': expected cpu or brax"),
-    };
-    if let Some(e) = args.num_envs {
-        // Keep the preset's 16 unrolls per environment per update unless told otherwise.
-        let unrolls = c.unrolls_per_update();
-        c.num_envs = e;
-        if args.batch_size.is_none() {
-            c.batch_size = (e * unrolls / c.num_minibatches).max(1);
-        }
-    }
-    if let Some(b) = args.batch_size {
-        c.batch_size = b;
-    }
-    if let Some(m) = args.minibatches {
-        c.num_minibatches = m;
-    }
     if let Some(lr) = args.lr {
         if !(lr > 0.0 && lr.is_finite()) {
             anyhow::bail!("--lr must be a positive number, got {lr}");
         }
-        c.adam.lr = lr;
     }
-    if let Some(w) = args.progress_reward {
-        c.progress_reward = w;
-    }
-    if let Some(k) = args.reward_scaling {
-        c.reward_scaling = k;
-    }
-    if let Some(k) = args.entropy_cost {
-        c.entropy_cost = k;
-    }
-    c.normalize_advantage |= args.normalize_advantage;
-    if let Some(k) = args.checkpoint_every {
-        c.checkpoint_every = k;
-    }
-    if let Some(k) = args.eval_every {
-        c.eval_every = k;
-    }
-    if let Some(k) = args.eval_episodes {
-        c.eval_episodes = k;
-    }
-    c.seed = args.seed;
-    c.total_steps = args.steps;
+    let base = expert::preset_config(&args.preset)?;
+    let stage = ExpertStage {
+        steps: args.steps,
+        preset: args.preset.clone(),
+        num_envs: args.num_envs,
+        batch_size: args.batch_size,
+        minibatches: args.minibatches,
+        lr: args.lr,
+        checkpoint_every: args.checkpoint_every,
+        eval_every: args.eval_every,
+        progress_reward: args.progress_reward,
+        reward_scaling: args.reward_scaling,
+        normalize_advantage: args.normalize_advantage,
+        entropy_cost: args.entropy_cost,
+        eval_episodes: args.eval_episodes.unwrap_or(base.eval_episodes),
+    };
+    let mut c = expert::ppo_config(&stage, args.seed)?;
+    // Unlike the pipeline, an explicit episode count is not capped at the training batch.
+    c.eval_episodes = stage.eval_episodes;
     c.validate()?;
     Ok(c)
 }

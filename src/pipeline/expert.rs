@@ -37,41 +37,35 @@ pub fn expert_env(scene: &Scene, episode_length: Option<u32>) -> anyhow::Result<
     Ok(env)
 }
 
-/// The PPO settings of an expert stage (as `mxt train-expert` builds them from its flags).
+/// The PPO preset `name` (`cpu` or `brax`) before any override.
+pub fn preset_config(name: &str) -> anyhow::Result<PpoConfig> {
+    match name {
+        "cpu" => Ok(PpoConfig::cpu()),
+        "brax" => Ok(PpoConfig::brax()),
+        other => bail!("PPO preset '{other}': expected cpu or brax"),
+    }
+}
+
+/// The PPO settings of an expert stage (`mxt train-expert` builds a stage from its flags).
 pub fn ppo_config(stage: &ExpertStage, seed: u64) -> anyhow::Result<PpoConfig> {
-    let mut c = match stage.preset.as_str() {
-        "cpu" => PpoConfig::cpu(),
-        "brax" => PpoConfig::brax(),
-        other => bail!("expert.preset '{other}': expected cpu or brax"),
-    };
+    let mut c = preset_config(&stage.preset)?;
     if let Some(e) = stage.num_envs {
+        // Keep the preset's unrolls per environment per update unless the batch size is given.
         let unrolls = c.unrolls_per_update();
         c.num_envs = e;
         if stage.batch_size.is_none() {
             c.batch_size = (e * unrolls / c.num_minibatches).max(1);
         }
     }
-    if let Some(b) = stage.batch_size {
-        c.batch_size = b;
-    }
-    if let Some(m) = stage.minibatches {
-        c.num_minibatches = m;
-    }
-    if let Some(lr) = stage.lr {
-        c.adam.lr = lr;
-    }
-    if let Some(k) = stage.checkpoint_every {
-        c.checkpoint_every = k;
-    }
-    if let Some(k) = stage.eval_every {
-        c.eval_every = k;
-    }
-    if let Some(w) = stage.progress_reward {
-        c.progress_reward = w;
-    }
-    if let Some(k) = stage.reward_scaling {
-        c.reward_scaling = k;
-    }
+    let set = |dst: &mut f64, v: Option<f64>| *dst = v.unwrap_or(*dst);
+    c.batch_size = stage.batch_size.unwrap_or(c.batch_size);
+    c.num_minibatches = stage.minibatches.unwrap_or(c.num_minibatches);
+    set(&mut c.adam.lr, stage.lr);
+    c.checkpoint_every = stage.checkpoint_every.unwrap_or(c.checkpoint_every);
+    c.eval_every = stage.eval_every.unwrap_or(c.eval_every);
+    set(&mut c.progress_reward, stage.progress_reward);
+    set(&mut c.reward_scaling, stage.reward_scaling);
+    set(&mut c.entropy_cost, stage.entropy_cost);
     c.normalize_advantage |= stage.normalize_advantage;
     // PPO's periodic evaluations use at most one copy per training environment.
     c.eval_episodes = stage.eval_episodes.min(c.num_envs.max(1));

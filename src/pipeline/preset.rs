@@ -73,6 +73,9 @@ pub struct ExpertStage {
     /// `mxt train-expert --normalize-advantage`.
     #[serde(default)]
     pub normalize_advantage: bool,
+    /// `mxt train-expert --entropy-cost`.
+    #[serde(default)]
+    pub entropy_cost: Option<f64>,
     /// Episodes of the expert evaluation stage (normalized final distance).
     pub eval_episodes: usize,
 }
