@@ -167,6 +167,27 @@ fn cdf(a: f64, loc: f64, scale: f64) -> f64 {
 }
 
 #[test]
+fn checkpoint_period_shorter_than_an_episode_is_refused() {
+    // toy_config: 40 steps per environment per update; episodes last up to 50.
+    let dir = std::env::temp_dir().join(format!("mxt-ppo-period-{}", std::process::id()));
+    let mut config = toy_config(1);
+    config.checkpoint_every = 1;
+    config.total_steps = 4 * config.steps_per_update();
+    assert_eq!(config.steps_between_resets(), Some(40));
+    let dev = Default::default();
+    let mut envs = PointMass::new(config.num_envs, HORIZON);
+    let go = |c: &PpoConfig, envs: &mut PointMass| {
+        run::<CpuTrain, _, PointMass>(envs, None, c, serde_json::json!("toy"), &dir, &RunOptions::default(), &dev)
+    };
+    let err = go(&config, &mut envs).unwrap_err().to_string();
+    assert!(err.contains("checkpoint_every 1") && err.contains("checkpoint_every >= 2"), "{err}");
+    // Two updates between re-resets hold a whole episode.
+    config.checkpoint_every = 2;
+    assert!(go(&config, &mut envs).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn tanh_gaussian_log_prob_matches_numeric_density() {
     for &(loc, scale) in &[(0.0, 1.0), (0.7, 0.3), (-1.5, 0.8), (2.0, 1.5)] {
         for &a in &[-0.95, -0.5, -0.1, 0.0, 0.3, 0.8, 0.97] {

@@ -64,6 +64,12 @@ pub trait Envs {
     fn obs_dim(&self) -> usize;
     /// Actions per environment, each in [-1, 1].
     fn action_dim(&self) -> usize;
+    /// The longest episode, in steps, when episodes are bounded. PPO uses it
+    /// to refuse a checkpoint period that would re-reset the batch before
+    /// any episode could run its course.
+    fn episode_length(&self) -> Option<u64> {
+        None
+    }
     /// Starts a new episode in every environment; returns `num_envs * obs_dim` observations.
     fn reset(&mut self, seed: u64) -> Result<Vec<f64>>;
     /// Applies `actions` (`num_envs * action_dim`, row-major) to every environment.
@@ -188,6 +194,12 @@ impl PpoConfig {
     /// Environment steps per update.
     pub fn steps_per_update(&self) -> u64 {
         (self.sequences_per_update() * self.unroll_length) as u64
+    }
+
+    /// Steps each environment runs between two re-resets (at checkpoint
+    /// boundaries); `None` when only the end checkpoints.
+    pub fn steps_between_resets(&self) -> Option<u64> {
+        (self.checkpoint_every > 0).then(|| self.checkpoint_every * self.steps_per_update() / self.num_envs.max(1) as u64)
     }
 
     /// Updates needed to reach `total_steps`.

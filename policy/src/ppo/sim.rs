@@ -99,6 +99,10 @@ impl Envs for SimEnvs {
         self.action_dim
     }
 
+    fn episode_length(&self) -> Option<u64> {
+        self.vec.envs().iter().map(|e| u64::from(e.episode_length())).max()
+    }
+
     fn reset(&mut self, seed: u64) -> Result<Vec<f64>> {
         // Env::reset restores the model's reference state, so the clones'
         // current state does not matter.

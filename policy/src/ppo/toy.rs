@@ -82,6 +82,10 @@ impl Envs for PointMass {
         2
     }
 
+    fn episode_length(&self) -> Option<u64> {
+        Some(u64::from(self.horizon))
+    }
+
     fn reset(&mut self, seed: u64) -> Result<Vec<f64>> {
         for (i, m) in self.masses.iter_mut().enumerate() {
             m.rng = Rng::derived(seed, &format!("point-mass-{i}"));

@@ -190,6 +190,24 @@ impl<B: AutodiffBackend> Ppo<B> {
                 ),
             ));
         }
+        // The batch is re-reset at every checkpoint (bit-identical resume), so
+        // a shorter period would never train on the end of an episode, while
+        // evaluation runs episodes to the end.
+        if let (Some(between), Some(episode)) = (self.config.steps_between_resets(), envs.episode_length()) {
+            if between < episode && self.config.total_steps / self.config.num_envs.max(1) as u64 > between {
+                let per_update = self.config.steps_per_update() / self.config.num_envs.max(1) as u64;
+                return Err(Error::invalid(
+                    "PPO config",
+                    format!(
+                        "checkpoint_every {} re-resets the environments every {between} steps, before an episode of \
+                         {episode} steps can end, so training would never see the end of an episode; use \
+                         checkpoint_every >= {} ({per_update} steps per environment per update)",
+                        self.config.checkpoint_every,
+                        episode.div_ceil(per_update.max(1)),
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 
