@@ -196,10 +196,15 @@ impl PpoConfig {
         (self.sequences_per_update() * self.unroll_length) as u64
     }
 
+    /// Steps each environment makes per update.
+    pub fn steps_per_env_per_update(&self) -> u64 {
+        (self.unrolls_per_update() * self.unroll_length) as u64
+    }
+
     /// Steps each environment runs between two re-resets (at checkpoint
     /// boundaries); `None` when only the end checkpoints.
     pub fn steps_between_resets(&self) -> Option<u64> {
-        (self.checkpoint_every > 0).then(|| self.checkpoint_every * self.steps_per_update() / self.num_envs.max(1) as u64)
+        (self.checkpoint_every > 0).then(|| self.checkpoint_every * self.steps_per_env_per_update())
     }
 
     /// Updates needed to reach `total_steps`.

@@ -195,7 +195,7 @@ impl<B: AutodiffBackend> Ppo<B> {
         // evaluation runs episodes to the end.
         if let (Some(between), Some(episode)) = (self.config.steps_between_resets(), envs.episode_length()) {
             if between < episode && self.config.total_steps / self.config.num_envs.max(1) as u64 > between {
-                let per_update = self.config.steps_per_update() / self.config.num_envs.max(1) as u64;
+                let per_update = self.config.steps_per_env_per_update();
                 return Err(Error::invalid(
                     "PPO config",
                     format!(
