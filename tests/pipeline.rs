@@ -98,6 +98,16 @@ fn micro_pipeline_runs_to_a_report_resumes_and_collect_is_deterministic() {
     let e = expert.to_str().unwrap();
     let text = ok(&["eval", "--envs", "ant_reach_2", "--policy", e, "--episodes", "2", "--episode-length", "10"]);
     assert!(text.contains("ant_reach_2") && text.contains("normalized final distance"), "{text}");
+    // Its inference-only policy file evaluates the same; --episodes-csv writes a row per episode.
+    let policy = run.join("experts/ant_reach_2/policy.mxtexp");
+    let csv = root.join("episodes.csv");
+    let args = ["eval", "--envs", "ant_reach_2", "--policy", policy.to_str().unwrap(), "--episodes", "2", "--episode-length", "10"];
+    let small = ok(&[&args[..], &["--episodes-csv", csv.to_str().unwrap()]].concat());
+    assert_eq!(small.replace(policy.to_str().unwrap(), e), text);
+    let rows: Vec<String> = std::fs::read_to_string(&csv).unwrap().lines().map(String::from).collect();
+    assert_eq!(rows.len(), 3, "{rows:?}");
+    assert!(rows[0].starts_with("env,episode,seed,length,success,normalized_distance") && rows[0].contains("goal_x_0"), "{}", rows[0]);
+    assert!(rows[1].starts_with("ant_reach_2,0,") && rows[2].starts_with("ant_reach_2,1,"), "{rows:?}");
     let wrong = mxt(&["eval", "--envs", "worm_touch_3", "--policy", e, "--episodes", "1", "--episode-length", "5"]);
     let err = String::from_utf8_lossy(&wrong.stderr);
     assert!(!wrong.status.success() && err.contains("worm_touch_3") && err.contains("expert was trained on"), "{err}");

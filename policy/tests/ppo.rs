@@ -1,12 +1,14 @@
 //! PPO on the toy point mass: it learns (the deterministic policy's final
 //! distance ends far below a random policy's and the untrained one's), a
-//! resumed run continues bit for bit, and the tanh-Gaussian log-density
+//! resumed run continues bit for bit, the inference-only policy file acts
+//! exactly like its checkpoint, and the tanh-Gaussian log-density
 //! matches a numeric derivative of its distribution function. Networks and
 //! the schedule are reduced from Brax's so the file runs in well under a
 //! minute on two CPU cores in a debug build.
 
 use mxt_policy::ppo::dist::{density, entropy_t, log_prob, log_prob_t, scale_of, split, tanh_log_det_jacobian};
 use mxt_policy::ppo::toy::PointMass;
+use mxt_policy::ppo::trainer::{expert_run_info, is_ppo_checkpoint, load_expert};
 use mxt_policy::ppo::{evaluate_with, run, Envs, Ppo, PpoConfig, RunFiles, RunOptions};
 use mxt_policy::rng::Rng;
 use mxt_policy::{Cpu, CpuTrain};
@@ -125,6 +127,14 @@ fn resumed_run_continues_bit_for_bit() {
     let finished = go_with(&limited, 4, RunOptions { resume: true, ..Default::default() });
     assert!(!finished.stopped_early && finished.updates == 4);
     assert!(std::fs::read(RunFiles::in_dir(&limited).checkpoint).unwrap() == ca, "a time-limited run resumed differently");
+    // A resume with a new learning rate trains on with it and stores it.
+    let tuned = dir.join("tuned");
+    go(&tuned, 2, false);
+    let lr = config.adam.lr / 4.0;
+    go_with(&tuned, 4, RunOptions { resume: true, resume_lr: Some(lr), ..Default::default() });
+    let tuned_ckpt = RunFiles::in_dir(&tuned).checkpoint;
+    assert_eq!(Ppo::<CpuTrain>::info_of(&tuned_ckpt).unwrap().0.adam.lr, lr);
+    assert!(std::fs::read(&tuned_ckpt).unwrap() != ca, "the new learning rate changed nothing");
     // The learning curves agree except for the timing columns (10: env steps/s, 11: SGD seconds).
     let strip = |p: &std::path::Path| -> Vec<Vec<String>> {
         std::fs::read_to_string(p)
@@ -235,4 +245,40 @@ fn tanh_gaussian_log_prob_matches_numeric_density() {
     let ent_mean = ent.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
     let neg_logp_mean = -host.iter().sum::<f64>() / n as f64;
     assert!((ent_mean - neg_logp_mean).abs() < 0.05, "entropy estimate {ent_mean} vs -E[log p] {neg_logp_mean}");
+}
+
+#[test]
+fn policy_file_acts_like_its_checkpoint() {
+    let dir = std::env::temp_dir().join(format!("mxt-ppo-policy-file-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut config = toy_config(3);
+    config.total_steps = 2 * config.steps_per_update();
+    let dev = Default::default();
+    let mut envs = PointMass::new(config.num_envs, HORIZON);
+    let info = serde_json::json!({"env": "toy"});
+    run::<CpuTrain, _, PointMass>(&mut envs, None, &config, info.clone(), &dir, &RunOptions::default(), &dev).unwrap();
+    let files = RunFiles::in_dir(&dir);
+    let full = load_expert::<CpuTrain>(&files.checkpoint, &dev).unwrap();
+    let small = load_expert::<CpuTrain>(&files.policy, &dev).unwrap();
+    let (ckpt_len, policy_len) = (std::fs::metadata(&files.checkpoint).unwrap().len(), std::fs::metadata(&files.policy).unwrap().len());
+    assert!(policy_len * 4 < ckpt_len, "policy file {policy_len} bytes, checkpoint {ckpt_len}");
+    assert_eq!(expert_run_info(&files.policy).unwrap(), info);
+    assert!(is_ppo_checkpoint(&files.policy) && is_ppo_checkpoint(&files.checkpoint));
+    // Same actions, deterministic and sampled, and the same evaluation.
+    let obs: Vec<f64> = (0..40).map(|i| (i as f64 * 0.37).sin() * 3.0).collect();
+    assert_eq!(full.act(&obs, None).unwrap(), small.act(&obs, None).unwrap());
+    let (mut r1, mut r2) = (Rng::new(5), Rng::new(5));
+    assert_eq!(full.act(&obs, Some(&mut r1)).unwrap(), small.act(&obs, Some(&mut r2)).unwrap());
+    let mut eval_envs = PointMass::new(16, HORIZON);
+    let a = full.evaluate(&mut eval_envs, 16, 7, true, 100_000).unwrap();
+    let b = small.evaluate(&mut eval_envs, 16, 7, true, 100_000).unwrap();
+    assert_eq!(a, b);
+    // Training cannot resume from it, and a damaged file is an error naming the file.
+    assert!(Ppo::<CpuTrain>::load(&files.policy, &dev).is_err());
+    let bytes = std::fs::read(&files.policy).unwrap();
+    let cut = dir.join("cut.mxtexp");
+    std::fs::write(&cut, &bytes[..bytes.len() - 4]).unwrap();
+    let err = load_expert::<CpuTrain>(&cut, &dev).err().expect("a truncated policy file loaded").to_string();
+    assert!(err.contains("cut.mxtexp") && err.contains("payload"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,7 +1,7 @@
 //! `mxt collect --division NAME --experts DIR --transitions N --out DIR [--obs CONFIGS]`:
 //! expert datasets for distillation (docs/pipeline.md). Per environment its
 //! PPO expert (`DIR/ENV/expert.mxtppo`, as `mxt train-expert --out DIR/ENV`
-//! leaves it) acts with sampled actions, goals redrawn at every reset, until
+//! leaves it, or else its inference-only `DIR/ENV/policy.mxtexp`) acts with sampled actions, goals redrawn at every reset, until
 //! N steps are recorded; each observation config goes to
 //! `OUT/CONFIG[_hH]/ENV.mcap`, which `mxt train-bc --data mcap:OUT/CONFIG`
 //! reads. A finished environment's files are skipped on a rerun.
@@ -22,7 +22,7 @@ pub struct Args {
     /// Catalogue environments instead of a division.
     #[arg(long, num_args = 1.., conflicts_with = "division")]
     pub envs: Vec<String>,
-    /// Directory of the experts: one `ENV/expert.mxtppo` per environment.
+    /// Directory of the experts: one `ENV/expert.mxtppo` (or `ENV/policy.mxtexp`) per environment.
     #[arg(long)]
     pub experts: PathBuf,
     /// Recorded steps per environment (the paper's 12k).

@@ -4,7 +4,8 @@
 //! and the mean return, then the division's means (docs/env.md).
 //!
 //! A checkpoint (`mxt train-bc` output) is run on the CPU (burn ndarray) with
-//! its own observation config and history; a PPO expert (`expert.mxtppo`)
+//! its own observation config and history; a PPO expert (`expert.mxtppo`, or
+//! its inference-only `policy.mxtexp`)
 //! deterministically on the flat observation it was trained on; `zero` and
 //! `random` (uniform in each actuator's ctrlrange) read `--obs`.
 
@@ -42,6 +43,10 @@ pub struct Args {
     /// Control steps per episode (default: the task's, 1000).
     #[arg(long)]
     pub episode_length: Option<u32>,
+    /// Also write one CSV row per episode: its seed, length, success,
+    /// normalized and per-goal distances, and where each goal started.
+    #[arg(long)]
+    pub episodes_csv: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -89,9 +94,49 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut act = |view: &[&Env]| policy.act(view);
     let results = eval::evaluate_batched(&mut envs, &mut act, args.episodes, args.seed, &mut |k| bar.inc(k as u64))?;
     bar.finish_and_clear();
+    if let Some(path) = &args.episodes_csv {
+        let csv = episodes_csv(&mut envs, &results);
+        mxt_compiler::atomic::write_atomic(path, csv.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+    }
     let division = DivisionEval { name, envs: results };
     print!("{}", table(&division, &args.policy));
     Ok(())
+}
+
+/// One row per episode (`--episodes-csv`). The goals' starting positions
+/// and distances come from resetting the environment with the episode's
+/// seed, which replays its draw.
+fn episodes_csv(envs: &mut [Env], results: &[eval::EnvEval]) -> String {
+    let slots = envs.iter().map(|e| e.goal_specs().len()).max().unwrap_or(0);
+    let mut s = String::from("env,episode,seed,length,success,normalized_distance,return,unstable");
+    for k in 0..slots {
+        s += &format!(",initial_distance_{k},final_distance_{k},goal_x_{k},goal_y_{k}");
+    }
+    s.push('\n');
+    for (env, r) in envs.iter_mut().zip(results) {
+        for (i, ep) in r.episodes.iter().enumerate() {
+            env.reset(ep.seed);
+            let (start, goals) = (env.distances(), env.goals());
+            s += &format!(
+                "{},{i},{},{},{},{},{},{}",
+                r.env,
+                ep.seed,
+                ep.length,
+                u8::from(ep.success),
+                ep.normalized_distance,
+                ep.episode_return,
+                u8::from(ep.instability.is_some())
+            );
+            for k in 0..slots {
+                match (start.get(k), ep.final_distances.get(k), goals.get(k)) {
+                    (Some(d0), Some(d1), Some(g)) => s += &format!(",{d0},{d1},{},{}", g[0], g[1]),
+                    _ => s += ",,,,",
+                }
+            }
+            s.push('\n');
+        }
+    }
+    s
 }
 
 /// The summary table: one line per environment, then the division's means.

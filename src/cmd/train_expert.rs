@@ -34,7 +34,7 @@ pub struct Args {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
-    /// Continue from the checkpoint in --out (its settings; --steps is the new total).
+    /// Continue from the checkpoint in --out (its settings; --steps is the new total, --lr a new rate).
     #[arg(long)]
     pub resume: bool,
     /// Hyperparameter preset: `cpu` (scaled to 128 environments) or `brax` (the original's).
@@ -46,7 +46,9 @@ pub struct Args {
     /// Minibatches per update (default: the preset's).
     #[arg(long)]
     pub minibatches: Option<usize>,
-    /// Adam learning rate.
+    /// Adam learning rate. With `--resume` it replaces the checkpoint's rate
+    /// from there on (a fine-tuning phase); every other training flag then
+    /// comes from the checkpoint.
     #[arg(long)]
     pub lr: Option<f64>,
     /// Progress bonus per unit of normalized distance gained (PPO's
@@ -59,6 +61,9 @@ pub struct Args {
     /// Entropy bonus weight (the original's 0.01).
     #[arg(long)]
     pub entropy_cost: Option<f64>,
+    /// Discount of returns and GAE (the original's 0.97).
+    #[arg(long)]
+    pub discount: Option<f64>,
     /// Standardize advantages per minibatch (newer Brax's default; off in the original).
     #[arg(long)]
     pub normalize_advantage: bool,
@@ -107,6 +112,7 @@ fn config(args: &Args) -> anyhow::Result<PpoConfig> {
         reward_scaling: args.reward_scaling,
         normalize_advantage: args.normalize_advantage,
         entropy_cost: args.entropy_cost,
+        discount: args.discount,
         eval_episodes: args.eval_episodes.unwrap_or(base.eval_episodes),
     };
     let mut c = expert::ppo_config(&stage, args.seed)?;
@@ -117,7 +123,12 @@ fn config(args: &Args) -> anyhow::Result<PpoConfig> {
 }
 
 fn options(args: &Args) -> RunOptions {
-    RunOptions { resume: args.resume, progress: !args.quiet, time_limit: args.time_limit.map(std::time::Duration::from_secs_f64) }
+    RunOptions {
+        resume: args.resume,
+        progress: !args.quiet,
+        time_limit: args.time_limit.map(std::time::Duration::from_secs_f64),
+        resume_lr: args.lr.filter(|_| args.resume),
+    }
 }
 
 fn train<E: Envs>(train: &mut E, eval: &mut E, c: &PpoConfig, args: &Args) -> anyhow::Result<RunSummary> {

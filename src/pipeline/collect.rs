@@ -195,7 +195,7 @@ pub fn collect_all(
                 return Ok(EnvCollect { env: name.clone(), skipped: true, episodes: 0, transitions: 0, successes: 0, files });
             }
             let x = expert::load(experts, name)?;
-            let label = format!("expert:{}", expert::checkpoint_path(experts, name).display());
+            let label = format!("expert:{}", expert::expert_file(experts, name).display());
             collect_env(scene, &x, &label, opts, out, bar).with_context(|| format!("collecting '{name}'"))
         })
         .collect()

@@ -66,6 +66,7 @@ pub fn ppo_config(stage: &ExpertStage, seed: u64) -> anyhow::Result<PpoConfig> {
     set(&mut c.progress_reward, stage.progress_reward);
     set(&mut c.reward_scaling, stage.reward_scaling);
     set(&mut c.entropy_cost, stage.entropy_cost);
+    set(&mut c.discount, stage.discount);
     c.normalize_advantage |= stage.normalize_advantage;
     // PPO's periodic evaluations use at most one copy per training environment.
     c.eval_episodes = stage.eval_episodes.min(c.num_envs.max(1));
@@ -95,26 +96,35 @@ pub fn train(
     let mut eval = SimEnvs::from_envs(vec![template; c.eval_episodes])?;
     let info = run_info(&scene.model);
     let resume = RunFiles::in_dir(dir).checkpoint.exists();
-    let opts = RunOptions { resume, progress, time_limit: None };
+    let opts = RunOptions { resume, progress, time_limit: None, resume_lr: None };
     Ok(mxt_policy::ppo::run::<CpuTrain, _, _>(&mut envs, Some(&mut eval), &c, info, dir, &opts, &Default::default())?)
 }
 
-/// The checkpoint of the expert of `env` under `experts`.
-pub fn checkpoint_path(experts: &Path, env: &str) -> PathBuf {
-    RunFiles::in_dir(&experts.join(env)).checkpoint
+/// The file the expert of `env` under `experts` loads from: its training
+/// checkpoint `ENV/expert.mxtppo`, or, when there is none, its
+/// inference-only `ENV/policy.mxtexp` (the files kept in docs/experts/).
+pub fn expert_file(experts: &Path, env: &str) -> PathBuf {
+    let files = RunFiles::in_dir(&experts.join(env));
+    if files.checkpoint.is_file() {
+        files.checkpoint
+    } else {
+        files.policy
+    }
 }
 
-/// Loads the expert of `env` from `experts/ENV/expert.mxtppo`.
+/// Loads the expert of `env` from [`expert_file`].
 pub fn load(experts: &Path, env: &str) -> anyhow::Result<Expert<Cpu>> {
-    let path = checkpoint_path(experts, env);
+    let path = expert_file(experts, env);
     if !path.is_file() {
+        let files = RunFiles::in_dir(&experts.join(env));
         bail!(
-            "no expert for '{env}': {} does not exist (train it with `mxt train-expert {env} --out {}`)",
-            path.display(),
+            "no expert for '{env}': neither {} nor {} exists (train it with `mxt train-expert {env} --out {}`)",
+            files.checkpoint.display(),
+            files.policy.display(),
             experts.join(env).display()
         );
     }
-    let (_, info) = mxt_policy::ppo::Ppo::<CpuTrain>::info_of(&path)?;
+    let info = mxt_policy::ppo::trainer::expert_run_info(&path)?;
     if info != run_info(env) {
         bail!("{}: the checkpoint trains {info}, not the expert of '{env}'", path.display());
     }

@@ -76,6 +76,9 @@ pub struct ExpertStage {
     /// `mxt train-expert --entropy-cost`.
     #[serde(default)]
     pub entropy_cost: Option<f64>,
+    /// `mxt train-expert --discount`.
+    #[serde(default)]
+    pub discount: Option<f64>,
     /// Episodes of the expert evaluation stage (normalized final distance).
     pub eval_episodes: usize,
 }

@@ -13,7 +13,7 @@ use mxt_compiler::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 use super::dist::scale_of;
-use super::network::ActorCritic;
+use super::network::Mlp;
 use super::normalizer::Normalizer;
 use super::Envs;
 use crate::rng::Rng;
@@ -81,11 +81,12 @@ pub fn evaluate_with<E: Envs + ?Sized>(
     })
 }
 
-/// A trained policy for inference: the networks, the observation
+/// A trained policy for inference: the policy network, the observation
 /// statistics and the scale floor; what data generation and evaluation use.
 #[derive(Clone, Debug)]
 pub struct Expert<B: Backend> {
-    pub net: ActorCritic<B>,
+    /// The policy network (loc and raw scale per action).
+    pub policy: Mlp<B>,
     pub normalizer: Normalizer,
     pub min_std: f64,
     pub device: B::Device,
@@ -98,7 +99,7 @@ impl<B: Backend> Expert<B> {
 
     /// Actions per observation row (half the policy network's outputs).
     pub fn action_dim(&self) -> usize {
-        self.net.policy.layers.last().map_or(0, |l| l.weight.dims()[1] / 2)
+        self.policy.layers.last().map_or(0, |l| l.weight.dims()[1] / 2)
     }
 
     /// Actions in (-1, 1) for raw observations (`n x obs_dim`): `tanh(loc)`
@@ -110,7 +111,7 @@ impl<B: Backend> Expert<B> {
         }
         let n = obs.len() / d;
         let x = Tensor::<B, 2>::from_data(TensorData::new(self.normalizer.apply(obs), [n, d]), &self.device);
-        let out = self.net.policy_out(x).into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default();
+        let out = self.policy.forward(x).into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default();
         let a = out.len() / n.max(1) / 2;
         let mut actions = Vec::with_capacity(n * a);
         let mut rng = rng;

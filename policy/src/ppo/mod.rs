@@ -22,6 +22,7 @@ pub mod eval;
 pub mod gae;
 pub mod network;
 pub mod normalizer;
+pub mod policy_file;
 pub mod sim;
 pub mod toy;
 pub mod trainer;

@@ -26,6 +26,7 @@ use super::eval::{EvalResult, Expert};
 use super::gae::gae;
 use super::network::ActorCritic;
 use super::normalizer::Normalizer;
+use super::policy_file::{expert_from_policy_bytes, policy_info_of_bytes, save_policy_file, PolicyInfo, POLICY_MAGIC};
 use super::{EnvStep, Envs, PpoConfig};
 use crate::checkpoint::{export_params, import_params};
 use crate::optim::{Adam, AdamState};
@@ -171,8 +172,18 @@ impl<B: AutodiffBackend> Ppo<B> {
     }
 
     /// The current policy for inference.
+    /// What [`Ppo::expert`]'s policy file records of this run.
+    pub fn policy_info(&self) -> PolicyInfo {
+        PolicyInfo { run: self.run_info.clone(), update: self.update, env_steps: self.env_steps }
+    }
+
     pub fn expert(&self) -> Expert<B::InnerBackend> {
-        Expert { net: self.net.valid(), normalizer: self.normalizer.clone(), min_std: self.config.min_std, device: self.device.clone() }
+        Expert {
+            policy: self.net.valid().policy,
+            normalizer: self.normalizer.clone(),
+            min_std: self.config.min_std,
+            device: self.device.clone(),
+        }
     }
 
     fn check_envs<E: Envs + ?Sized>(&self, envs: &E) -> Result<()> {
@@ -519,16 +530,34 @@ fn parse_header<'a>(bytes: &'a [u8], file: &str) -> Result<(Header, &'a [u8])> {
     Ok((h, &rest[8 + hlen..]))
 }
 
-/// Whether `path` starts like a PPO checkpoint (to tell it from other checkpoints).
+/// Whether `path` starts like a PPO checkpoint or an expert policy file (to
+/// tell them from other checkpoints).
 pub fn is_ppo_checkpoint(path: &Path) -> bool {
     use std::io::Read;
+    debug_assert_eq!(MAGIC.len(), POLICY_MAGIC.len());
     let mut head = [0u8; MAGIC.len()];
-    std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == MAGIC
+    std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && (head == MAGIC || head == POLICY_MAGIC)
 }
 
-/// Loads the inference part of a PPO checkpoint (networks and normalizer).
+/// The run description stored in a PPO checkpoint or an expert policy file.
+pub fn expert_run_info(path: &Path) -> Result<serde_json::Value> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let file = path.display().to_string();
+    if bytes.starts_with(POLICY_MAGIC) {
+        return Ok(policy_info_of_bytes(&bytes, &file)?.run);
+    }
+    Ok(parse_header(&bytes, &file)?.0.run)
+}
+
+/// Loads the inference part of a PPO checkpoint (policy network and
+/// normalizer), or an expert policy file (`policy.mxtexp`).
 pub fn load_expert<B: AutodiffBackend>(path: &Path, device: &B::Device) -> Result<Expert<B::InnerBackend>> {
-    Ok(Ppo::<B>::load(path, device)?.expert())
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let file = path.display().to_string();
+    if bytes.starts_with(POLICY_MAGIC) {
+        return Ok(expert_from_policy_bytes(&bytes, &file, device)?.0);
+    }
+    Ok(Ppo::<B>::from_bytes(&bytes, &file, device)?.expert())
 }
 
 /// The files of a run directory.
@@ -537,6 +566,8 @@ pub struct RunFiles {
     pub metrics: PathBuf,
     pub plot: PathBuf,
     pub summary: PathBuf,
+    /// The inference-only policy file, written with every checkpoint.
+    pub policy: PathBuf,
 }
 
 impl RunFiles {
@@ -546,6 +577,7 @@ impl RunFiles {
             metrics: dir.join("learning.csv"),
             plot: dir.join("learning.png"),
             summary: dir.join("summary.json"),
+            policy: dir.join("policy.mxtexp"),
         }
     }
 }
@@ -674,6 +706,11 @@ pub struct RunOptions {
     /// with a time limit; rerunning with `resume` continues towards
     /// `total_steps`, bit-identically to an uninterrupted run.
     pub time_limit: Option<std::time::Duration>,
+    /// On resume, train on with this Adam learning rate instead of the
+    /// stored one (a fine-tuning phase; Adam's moments are kept). The
+    /// checkpoint stores the new rate, so later resumes keep it; the run is
+    /// no longer identical to an uninterrupted one. Ignored on a fresh run.
+    pub resume_lr: Option<f64>,
 }
 
 /// Seconds of rollouts and of gradient updates over every update in `rows`
@@ -745,6 +782,10 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
             ));
         }
         p.config.total_steps = config.total_steps;
+        if let Some(lr) = opts.resume_lr {
+            p.config.adam.lr = lr;
+            p.adam.config.lr = lr;
+        }
         p
     } else {
         Ppo::<B>::new(config.clone(), envs.obs_dim(), envs.action_dim(), run_info, device)?
@@ -764,6 +805,7 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
     let eval_seed = Rng::derived(ppo.config.seed, "ppo-eval").next_u64();
     let save = |ppo: &Ppo<B>, metrics: &[MetricRow]| -> Result<()> {
         ppo.save(&files.checkpoint)?;
+        save_policy_file(&ppo.expert(), &ppo.policy_info(), &files.policy)?;
         write_atomic(&files.metrics, metrics_csv(metrics).as_bytes())?;
         let tr: Vec<(u64, f64)> =
             metrics.iter().filter(|m| m.final_distance.is_finite()).map(|m| (m.env_steps, m.final_distance)).collect();
@@ -819,7 +861,8 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
         }
     }
     bar.finish_and_clear();
-    if metrics.last().map(|m| m.update) != Some(ppo.update) || !files.checkpoint.exists() {
+    // A resumed finished run writes what is missing, e.g. a policy file its older program did not write.
+    if metrics.last().map(|m| m.update) != Some(ppo.update) || !files.checkpoint.exists() || !files.policy.exists() {
         save(&ppo, &metrics)?;
     }
     let summary = RunSummary {
