@@ -200,3 +200,24 @@ fn micro_pipeline_runs_to_a_report_resumes_and_collect_is_deterministic() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no expert for 'claw_reach_2'"));
     std::fs::remove_dir_all(root).unwrap();
 }
+
+/// The experts kept in the repository (docs/experts/ENV/policy.mxtexp, no
+/// training checkpoint) regenerate their datasets from a clean clone, the
+/// same bytes twice.
+#[test]
+fn kept_expert_policy_files_collect_datasets() {
+    let root = tmp("kept");
+    let experts = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/experts");
+    assert!(experts.join("ant_touch_4/policy.mxtexp").is_file() && !experts.join("ant_touch_4/expert.mxtppo").exists());
+    let collect = |out: &Path| {
+        let args = ["collect", "--envs", "ant_touch_4", "--experts", experts.to_str().unwrap(), "--transitions", "40"];
+        ok(&[&args[..], &["--out", out.to_str().unwrap(), "--obs", "mtg_v2_base_m", "--episode-length", "15", "--quiet"]].concat())
+    };
+    let (a, b) = (root.join("a"), root.join("b"));
+    let text = collect(&a);
+    assert!(text.contains("ant_touch_4") && text.contains("40"), "{text}");
+    collect(&b);
+    let file = |d: &Path| std::fs::read(d.join("mtg_v2_base_m/ant_touch_4.mcap")).unwrap();
+    assert!(!file(&a).is_empty() && file(&a) == file(&b), "datasets from the kept policy file differ between runs");
+    std::fs::remove_dir_all(root).unwrap();
+}

@@ -171,12 +171,12 @@ impl<B: AutodiffBackend> Ppo<B> {
         })
     }
 
-    /// The current policy for inference.
     /// What [`Ppo::expert`]'s policy file records of this run.
     pub fn policy_info(&self) -> PolicyInfo {
         PolicyInfo { run: self.run_info.clone(), update: self.update, env_steps: self.env_steps }
     }
 
+    /// The current policy for inference.
     pub fn expert(&self) -> Expert<B::InnerBackend> {
         Expert {
             policy: self.net.valid().policy,
