@@ -278,7 +278,7 @@ fn policy_file_acts_like_its_checkpoint() {
     let bytes = std::fs::read(&files.policy).unwrap();
     let cut = dir.join("cut.mxtexp");
     std::fs::write(&cut, &bytes[..bytes.len() - 4]).unwrap();
-    let err = load_expert::<CpuTrain>(&cut, &dev).err().expect("a truncated policy file loaded").to_string();
+    let err = load_expert::<CpuTrain>(&cut, &dev).expect_err("a truncated policy file loaded").to_string();
     assert!(err.contains("cut.mxtexp") && err.contains("payload"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
