@@ -139,18 +139,11 @@ impl Checkpoint {
     /// Parses checkpoint bytes; `file` names them in errors.
     pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Checkpoint> {
         let bad = |field: &str, msg: String| Error::data(file, field, msg);
-        if !bytes.starts_with(MAGIC) {
-            return Err(bad("magic", "not an mxt checkpoint (missing MXTCKPT1 header)".into()));
-        }
-        let rest = &bytes[MAGIC.len()..];
-        let len_bytes: [u8; 8] = rest.get(..8).and_then(|s| s.try_into().ok()).ok_or_else(|| bad("header", "truncated".into()))?;
-        let hlen = usize::try_from(u64::from_le_bytes(len_bytes)).map_err(|_| bad("header", "length out of range".into()))?;
-        let header_bytes = rest.get(8..8usize.saturating_add(hlen)).ok_or_else(|| bad("header", "truncated".into()))?;
-        let header: Header = serde_json::from_slice(header_bytes).map_err(|e| bad("header", e.to_string()))?;
+        let (header, rest): (Header, &[u8]) = read_framed(bytes, MAGIC, "checkpoint", file)?;
         if header.format != CHECKPOINT_FORMAT {
             return Err(bad("format", format!("checkpoint format {} is not the supported {CHECKPOINT_FORMAT}", header.format)));
         }
-        let mut payload = &rest[8 + hlen..];
+        let mut payload = rest;
         let copies = if header.adam_t.is_some() { 3 } else { 1 };
         let expected = header
             .params
@@ -180,6 +173,27 @@ impl Checkpoint {
 
 /// Reads one little-endian f32 array per size from the front of `payload`
 /// and advances it (the caller has checked that the sizes fit).
+/// The JSON header and the payload of a file framed as `magic`, the header
+/// length (u64 LE), the JSON header, the payload: the layout every mxt
+/// checkpoint kind shares. `kind` names the file kind in errors.
+pub(crate) fn read_framed<'a, H: serde::de::DeserializeOwned>(
+    bytes: &'a [u8],
+    magic: &[u8],
+    kind: &str,
+    file: &str,
+) -> Result<(H, &'a [u8])> {
+    let bad = |field: &str, msg: String| Error::data(file, field, msg);
+    let Some(rest) = bytes.strip_prefix(magic) else {
+        let name = String::from_utf8_lossy(magic);
+        return Err(bad("magic", format!("not an mxt {kind} (missing {} header)", name.trim_end())));
+    };
+    let len: [u8; 8] = rest.get(..8).and_then(|s| s.try_into().ok()).ok_or_else(|| bad("header", "truncated".into()))?;
+    let hlen = usize::try_from(u64::from_le_bytes(len)).map_err(|_| bad("header", "length out of range".into()))?;
+    let json = rest.get(8..8usize.saturating_add(hlen)).ok_or_else(|| bad("header", "truncated".into()))?;
+    let header = serde_json::from_slice(json).map_err(|e| bad("header", e.to_string()))?;
+    Ok((header, &rest[8 + hlen..]))
+}
+
 pub(crate) fn take_f32_arrays(payload: &mut &[u8], sizes: &[usize]) -> Vec<Vec<f32>> {
     sizes
         .iter()

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::eval::Expert;
 use super::network::Mlp;
 use super::normalizer::Normalizer;
-use crate::checkpoint::{export_params, import_params, take_f32_arrays};
+use crate::checkpoint::{export_params, import_params, read_framed, take_f32_arrays};
 use crate::rng::Rng;
 
 pub(crate) const POLICY_MAGIC: &[u8] = b"MXTEXP01\n";
@@ -84,14 +84,7 @@ pub fn save_policy_file<B: Backend>(expert: &Expert<B>, info: &PolicyInfo, path:
 
 fn parse(bytes: &[u8], file: &str) -> Result<(PolicyHeader, Vec<Vec<f32>>)> {
     let bad = |field: &str, msg: String| Error::data(file, field, msg);
-    if !bytes.starts_with(POLICY_MAGIC) {
-        return Err(bad("magic", "not an mxt expert policy file (missing MXTEXP01 header)".into()));
-    }
-    let rest = &bytes[POLICY_MAGIC.len()..];
-    let len: [u8; 8] = rest.get(..8).and_then(|s| s.try_into().ok()).ok_or_else(|| bad("header", "truncated".into()))?;
-    let hlen = usize::try_from(u64::from_le_bytes(len)).map_err(|_| bad("header", "length out of range".into()))?;
-    let json = rest.get(8..8usize.saturating_add(hlen)).ok_or_else(|| bad("header", "truncated".into()))?;
-    let h: PolicyHeader = serde_json::from_slice(json).map_err(|e| bad("header", e.to_string()))?;
+    let (h, mut payload): (PolicyHeader, &[u8]) = read_framed(bytes, POLICY_MAGIC, "expert policy file", file)?;
     if h.format != POLICY_FILE_FORMAT {
         return Err(bad("format", format!("expert policy file format {} is not the supported {POLICY_FILE_FORMAT}", h.format)));
     }
@@ -101,7 +94,6 @@ fn parse(bytes: &[u8], file: &str) -> Result<(PolicyHeader, Vec<Vec<f32>>)> {
     if !(h.min_std.is_finite() && h.min_std >= 0.0) {
         return Err(bad("min_std", format!("{} is not a finite non-negative number", h.min_std)));
     }
-    let mut payload = &rest[8 + hlen..];
     let total = h.params.iter().try_fold(0usize, |acc, &k| acc.checked_add(k)).and_then(|n| n.checked_mul(4));
     if total != Some(payload.len()) {
         return Err(bad("payload", format!("{} bytes; the header describes {total:?}", payload.len())));

@@ -28,7 +28,7 @@ use super::network::ActorCritic;
 use super::normalizer::Normalizer;
 use super::policy_file::{expert_from_policy_bytes, policy_info_of_bytes, save_policy_file, PolicyInfo, POLICY_MAGIC};
 use super::{EnvStep, Envs, PpoConfig};
-use crate::checkpoint::{export_params, import_params};
+use crate::checkpoint::{export_params, import_params, read_framed};
 use crate::optim::{Adam, AdamState};
 use crate::plot::write_loss_curve;
 use crate::rng::Rng;
@@ -515,19 +515,15 @@ impl<B: AutodiffBackend> Ppo<B> {
 }
 
 fn parse_header<'a>(bytes: &'a [u8], file: &str) -> Result<(Header, &'a [u8])> {
-    let bad = |field: &str, msg: String| Error::data(file, field, msg);
-    if !bytes.starts_with(MAGIC) {
-        return Err(bad("magic", "not an mxt PPO checkpoint (missing MXTPPO01 header)".into()));
-    }
-    let rest = &bytes[MAGIC.len()..];
-    let len: [u8; 8] = rest.get(..8).and_then(|s| s.try_into().ok()).ok_or_else(|| bad("header", "truncated".into()))?;
-    let hlen = usize::try_from(u64::from_le_bytes(len)).map_err(|_| bad("header", "length out of range".into()))?;
-    let json = rest.get(8..8usize.saturating_add(hlen)).ok_or_else(|| bad("header", "truncated".into()))?;
-    let h: Header = serde_json::from_slice(json).map_err(|e| bad("header", e.to_string()))?;
+    let (h, payload): (Header, &[u8]) = read_framed(bytes, MAGIC, "PPO checkpoint", file)?;
     if h.format != PPO_CHECKPOINT_FORMAT {
-        return Err(bad("format", format!("PPO checkpoint format {} is not the supported {PPO_CHECKPOINT_FORMAT}", h.format)));
+        return Err(Error::data(
+            file,
+            "format",
+            format!("PPO checkpoint format {} is not the supported {PPO_CHECKPOINT_FORMAT}", h.format),
+        ));
     }
-    Ok((h, &rest[8 + hlen..]))
+    Ok((h, payload))
 }
 
 /// Whether `path` starts like a PPO checkpoint or an expert policy file (to
