@@ -135,6 +135,12 @@ fn resumed_run_continues_bit_for_bit() {
     let tuned_ckpt = RunFiles::in_dir(&tuned).checkpoint;
     assert_eq!(Ppo::<CpuTrain>::info_of(&tuned_ckpt).unwrap().0.adam.lr, lr);
     assert!(std::fs::read(&tuned_ckpt).unwrap() != ca, "the new learning rate changed nothing");
+    // A resume with a new heading weight stores it (the toy has no heading; the weight is the caller's to apply).
+    let turned = dir.join("turned");
+    go(&turned, 2, false);
+    go_with(&turned, 4, RunOptions { resume: true, resume_heading_reward: Some(30.0), ..Default::default() });
+    let turned_ckpt = Ppo::<CpuTrain>::info_of(&RunFiles::in_dir(&turned).checkpoint).unwrap().0;
+    assert_eq!((turned_ckpt.heading_reward, turned_ckpt.adam.lr), (30.0, config.adam.lr));
     // The learning curves agree except for the timing columns (10: env steps/s, 11: SGD seconds).
     let strip = |p: &std::path::Path| -> Vec<Vec<String>> {
         std::fs::read_to_string(p)

@@ -34,7 +34,8 @@ pub struct Args {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
-    /// Continue from the checkpoint in --out (its settings; --steps is the new total, --lr a new rate).
+    /// Continue from the checkpoint in --out (its settings; --steps is the new total, --lr a new rate,
+    /// --heading-reward a new heading weight).
     #[arg(long)]
     pub resume: bool,
     /// Hyperparameter preset: `cpu` (scaled to 128 environments) or `brax` (the original's).
@@ -55,6 +56,11 @@ pub struct Args {
     /// `progress_reward`, potential-based shaping; 0: the original's reward).
     #[arg(long)]
     pub progress_reward: Option<f64>,
+    /// Heading bonus for turning the root towards the goal (PPO's
+    /// `heading_reward`, potential-based shaping for bodies with a front such
+    /// as the worm; 0: off). With `--resume` it replaces the checkpoint's weight.
+    #[arg(long)]
+    pub heading_reward: Option<f64>,
     /// Rewards are multiplied by this in the loss (the original's 1).
     #[arg(long)]
     pub reward_scaling: Option<f64>,
@@ -109,6 +115,7 @@ fn config(args: &Args) -> anyhow::Result<PpoConfig> {
         checkpoint_every: args.checkpoint_every,
         eval_every: args.eval_every,
         progress_reward: args.progress_reward,
+        heading_reward: args.heading_reward,
         reward_scaling: args.reward_scaling,
         normalize_advantage: args.normalize_advantage,
         entropy_cost: args.entropy_cost,
@@ -128,6 +135,7 @@ fn options(args: &Args) -> RunOptions {
         progress: !args.quiet,
         time_limit: args.time_limit.map(std::time::Duration::from_secs_f64),
         resume_lr: args.lr.filter(|_| args.resume),
+        resume_heading_reward: args.heading_reward.filter(|_| args.resume),
     }
 }
 
@@ -159,7 +167,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.resume && ckpt.exists() {
         // The batch size must be the checkpoint's, whatever the flags say.
         let (stored, _) = Ppo::<CpuTrain>::info_of(&ckpt)?;
-        c = PpoConfig { total_steps: args.steps, ..stored };
+        c = PpoConfig { total_steps: args.steps, heading_reward: args.heading_reward.unwrap_or(stored.heading_reward), ..stored };
     }
     let summary = if args.env == TOY {
         let mut envs = PointMass::new(c.num_envs, args.toy_horizon);
@@ -197,7 +205,8 @@ mod sim {
     pub fn train_sim(c: &PpoConfig, args: &Args) -> anyhow::Result<RunSummary> {
         let scene = mxt_unimal::env_scene(&args.env)?;
         let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
-        let mut envs = SimEnvs::new(&scene, &cfg, c.num_envs)?.with_progress_reward(c.progress_reward);
+        let mut envs =
+            SimEnvs::new(&scene, &cfg, c.num_envs)?.with_progress_reward(c.progress_reward).with_heading_reward(c.heading_reward)?;
         let mut eval = SimEnvs::new(&scene, &cfg, c.eval_episodes)?;
         train(&mut envs, &mut eval, c, args)
     }

@@ -64,6 +64,7 @@ pub fn ppo_config(stage: &ExpertStage, seed: u64) -> anyhow::Result<PpoConfig> {
     c.checkpoint_every = stage.checkpoint_every.unwrap_or(c.checkpoint_every);
     c.eval_every = stage.eval_every.unwrap_or(c.eval_every);
     set(&mut c.progress_reward, stage.progress_reward);
+    set(&mut c.heading_reward, stage.heading_reward);
     set(&mut c.reward_scaling, stage.reward_scaling);
     set(&mut c.entropy_cost, stage.entropy_cost);
     set(&mut c.discount, stage.discount);
@@ -92,11 +93,13 @@ pub fn train(
 ) -> anyhow::Result<RunSummary> {
     let c = ppo_config(stage, seed)?;
     let template = expert_env(scene, episode_length)?;
-    let mut envs = SimEnvs::from_envs(vec![template.clone(); c.num_envs])?.with_progress_reward(c.progress_reward);
+    let mut envs = SimEnvs::from_envs(vec![template.clone(); c.num_envs])?
+        .with_progress_reward(c.progress_reward)
+        .with_heading_reward(c.heading_reward)?;
     let mut eval = SimEnvs::from_envs(vec![template; c.eval_episodes])?;
     let info = run_info(&scene.model);
     let resume = RunFiles::in_dir(dir).checkpoint.exists();
-    let opts = RunOptions { resume, progress, time_limit: None, resume_lr: None };
+    let opts = RunOptions { resume, progress, ..Default::default() };
     Ok(mxt_policy::ppo::run::<CpuTrain, _, _>(&mut envs, Some(&mut eval), &c, info, dir, &opts, &Default::default())?)
 }
 

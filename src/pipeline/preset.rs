@@ -67,6 +67,9 @@ pub struct ExpertStage {
     /// `mxt train-expert --progress-reward`.
     #[serde(default)]
     pub progress_reward: Option<f64>,
+    /// `mxt train-expert --heading-reward`.
+    #[serde(default)]
+    pub heading_reward: Option<f64>,
     /// `mxt train-expert --reward-scaling`.
     #[serde(default)]
     pub reward_scaling: Option<f64>,

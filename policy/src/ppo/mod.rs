@@ -113,6 +113,13 @@ pub struct PpoConfig {
     /// says why experts use it.
     #[serde(default)]
     pub progress_reward: f64,
+    /// Weight of the heading bonus (`SimEnvs::with_heading_reward`):
+    /// `w x (h_after - h_before) / 2` per step, `h` the cosine between the
+    /// root's heading and the direction to the goal, so turning from facing
+    /// away to facing the goal earns `w`. Potential-based like
+    /// `progress_reward`; for bodies with a front (the worm). 0: off.
+    #[serde(default)]
+    pub heading_reward: f64,
     /// Adam and gradient clipping (lr 3e-4, element-wise clip 0.1).
     pub adam: AdamConfig,
     /// Policy MLP hidden sizes (Brax: 4 x 32, swish).
@@ -152,6 +159,7 @@ impl PpoConfig {
             normalize_observations: true,
             normalize_advantage: false,
             progress_reward: 0.0,
+            heading_reward: 0.0,
             adam: AdamConfig { lr: 3e-4, beta1: 0.9, beta2: 0.999, eps: 1e-8, clip: Clip::Value(0.1) },
             policy_hidden: vec![32; 4],
             value_hidden: vec![256; 5],
@@ -235,8 +243,8 @@ impl PpoConfig {
         if not_positive {
             return bad("clip_epsilon, min_std and the learning rate must be positive".into());
         }
-        if !self.progress_reward.is_finite() || !self.reward_scaling.is_finite() || !self.entropy_cost.is_finite() {
-            return bad("progress_reward, reward_scaling and entropy_cost must be finite".into());
+        if ![self.progress_reward, self.heading_reward, self.reward_scaling, self.entropy_cost].iter().all(|v| v.is_finite()) {
+            return bad("progress_reward, heading_reward, reward_scaling and entropy_cost must be finite".into());
         }
         if self.eval_episodes == 0 {
             return bad("eval_episodes must be positive".into());

@@ -14,6 +14,16 @@
 //! With [`SimEnvs::with_progress_reward`] each step's reward also gets
 //! `w x (d_before - d_after)` in normalized distance (PPO's
 //! `progress_reward`); at an episode's end `d_after` is its last state's.
+//!
+//! With [`SimEnvs::with_heading_reward`] it also gets `w x (h_after -
+//! h_before) / 2`, `h` the cosine between the root's heading (from its first
+//! child body to the root, in the ground plane) and the direction from the
+//! root to the first goal (PPO's `heading_reward`). It is potential-based
+//! too (potential `w h / 2`), so turning from facing away to facing the goal
+//! earns `w`; it is meant for bodies with a front, such as the worm, whose
+//! root is one end of a chain and must turn round before it can approach a
+//! goal that lies behind it. The step that ends an episode earns no heading
+//! bonus (the last state's heading is gone after the auto-reset).
 
 use mxt_compiler::scene::Scene;
 use mxt_compiler::{Error, Result};
@@ -33,6 +43,60 @@ pub struct SimEnvs {
     progress_reward: f64,
     /// Normalized distance of every environment's current state.
     distance: Vec<f64>,
+    heading: Option<Heading>,
+    /// [`Heading::cosine`] of every environment's current state.
+    heading_cos: Vec<f64>,
+}
+
+/// The bodies of the heading bonus and its weight.
+#[derive(Clone, Copy, Debug)]
+struct Heading {
+    weight: f64,
+    /// The first goal's single target (the root in touch tasks).
+    root: usize,
+    /// The root's first child body: the heading points from it to the root.
+    child: usize,
+    goal: usize,
+}
+
+impl Heading {
+    fn of(env: &Env, weight: f64) -> Result<Heading> {
+        let ctx = || format!("heading reward on environment '{}'", env.name());
+        let goal = env.goal_specs().first().ok_or_else(|| Error::invalid(ctx(), "the task has no goal"))?;
+        let [target] = goal.targets.as_slice() else {
+            return Err(Error::invalid(
+                ctx(),
+                format!(
+                    "goal '{}' is measured from {} bodies ({}); a heading needs one (the root, as in touch tasks)",
+                    goal.body,
+                    goal.targets.len(),
+                    goal.targets.join(", ")
+                ),
+            ));
+        };
+        let model = env.model();
+        let id = |name: &str| model.body_id(name).ok_or_else(|| Error::invalid(ctx(), format!("no body '{name}' in the model")));
+        let (root, goal) = (id(target)?, id(&goal.body)?);
+        let child = (0..model.body_parentid.len())
+            .find(|&b| b != root && model.body_parentid[b] == root)
+            .ok_or_else(|| Error::invalid(ctx(), format!("body '{target}' has no child body to take a heading from")))?;
+        Ok(Heading { weight, root, child, goal })
+    }
+
+    /// Cosine between the root's heading and the direction to the goal, in
+    /// the ground plane (0 when either is degenerate).
+    fn cosine(&self, env: &Env) -> f64 {
+        let p = |b: usize| env.bodies()[b].xipos;
+        let (root, child, goal) = (p(self.root), p(self.child), p(self.goal));
+        let (hx, hy) = (root[0] - child[0], root[1] - child[1]);
+        let (gx, gy) = (goal[0] - root[0], goal[1] - root[1]);
+        let norm = (hx * hx + hy * hy).sqrt() * (gx * gx + gy * gy).sqrt();
+        if norm > 1e-9 {
+            (hx * gx + hy * gy) / norm
+        } else {
+            0.0
+        }
+    }
 }
 
 impl SimEnvs {
@@ -63,13 +127,35 @@ impl SimEnvs {
         let n = envs.len();
         let vec = VecEnv::from_envs(envs, 0)?;
         let distance = vec.envs().iter().map(Env::normalized_distance).collect();
-        Ok(SimEnvs { vec, obs_dim, action_dim, actions: vec![vec![0.0; action_dim]; n], progress_reward: 0.0, distance })
+        Ok(SimEnvs {
+            vec,
+            obs_dim,
+            action_dim,
+            actions: vec![vec![0.0; action_dim]; n],
+            progress_reward: 0.0,
+            distance,
+            heading: None,
+            heading_cos: Vec::new(),
+        })
     }
 
     /// Adds `w x (d_before - d_after)` (normalized distance) to every step's reward.
     pub fn with_progress_reward(mut self, w: f64) -> SimEnvs {
         self.progress_reward = w;
         self
+    }
+
+    /// Adds `w x (h_after - h_before) / 2` (root heading cosine, module
+    /// docs) to every step's reward; `w = 0` turns it off. An error when the
+    /// task's first goal is not measured from one body that has a child.
+    pub fn with_heading_reward(mut self, w: f64) -> Result<SimEnvs> {
+        self.heading = if w == 0.0 { None } else { Some(Heading::of(self.vec.env(0), w)?) };
+        self.heading_cos = self.heading_cosines();
+        Ok(self)
+    }
+
+    fn heading_cosines(&self) -> Vec<f64> {
+        self.heading.map(|h| self.vec.envs().iter().map(|e| h.cosine(e)).collect()).unwrap_or_default()
     }
 
     /// The simulator batch.
@@ -108,6 +194,7 @@ impl Envs for SimEnvs {
         // current state does not matter.
         self.vec = VecEnv::from_envs(self.vec.envs().to_vec(), seed)?;
         self.distance = self.vec.envs().iter().map(Env::normalized_distance).collect();
+        self.heading_cos = self.heading_cosines();
         Ok(self.flat_obs())
     }
 
@@ -132,6 +219,13 @@ impl Envs for SimEnvs {
             let progress = if out.distance[i].is_finite() { self.distance[i] - out.distance[i] } else { 0.0 };
             out.reward[i] = s.reward + self.progress_reward * progress;
             self.distance[i] = now;
+            if let Some(h) = self.heading {
+                let cos = h.cosine(self.vec.env(i));
+                if !out.done[i] && out.distance[i].is_finite() {
+                    out.reward[i] += h.weight * (cos - self.heading_cos[i]) / 2.0;
+                }
+                self.heading_cos[i] = cos;
+            }
         }
         Ok(out)
     }
@@ -172,5 +266,54 @@ mod tests {
         }
         assert!(moved > 0.0, "the actions never changed the distance, so the test checks nothing");
         assert!(ends >= 4, "expected episode ends within 20 steps of 6-step episodes, saw {ends}");
+    }
+
+    #[test]
+    fn heading_bonus_is_the_weighted_gain_in_heading_cosine() {
+        let scene = mxt_compiler::compose::compile_env("worm_touch_4").expect("catalogue env");
+        let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
+        let mut env = Env::new(&scene, &cfg).expect("env");
+        env.set_episode_length(8);
+        let mut plain = SimEnvs::from_envs(vec![env.clone(); 2]).unwrap();
+        let mut shaped = SimEnvs::from_envs(vec![env; 2]).unwrap().with_heading_reward(40.0).unwrap();
+        let h = shaped.heading.expect("heading on");
+        // The worm's root is torso_0 and its heading points away from torso_1.
+        assert_eq!(shaped.vec_env().env(0).model().body_id("torso_0"), Some(h.root));
+        assert_eq!(shaped.vec_env().env(0).model().body_id("torso_1"), Some(h.child));
+        plain.reset(3).unwrap();
+        shaped.reset(3).unwrap();
+        let cosines = |e: &SimEnvs| -> Vec<f64> { e.vec_env().envs().iter().map(|x| h.cosine(x)).collect() };
+        let mut before = cosines(&shaped);
+        let (mut turned, mut ends) = (0.0, 0);
+        for k in 0..30 {
+            let actions: Vec<f64> = (0..2 * plain.action_dim()).map(|j| ((j + k) as f64 * 0.9).sin()).collect();
+            let a = plain.step(&actions).unwrap();
+            let b = shaped.step(&actions).unwrap();
+            assert_eq!(a.obs, b.obs, "shaping must not change the dynamics");
+            let now = cosines(&shaped);
+            for i in 0..2 {
+                let bonus = b.reward[i] - a.reward[i];
+                if b.done[i] {
+                    assert_eq!(bonus, 0.0, "the step that ends an episode earns no heading bonus");
+                    ends += 1;
+                } else {
+                    assert!((bonus - 20.0 * (now[i] - before[i])).abs() < 1e-12, "env {i} step {k}: bonus {bonus}");
+                    turned += (now[i] - before[i]).abs();
+                }
+            }
+            before = now;
+        }
+        assert!(turned > 1e-3, "the actions never turned the worm, so the test checks nothing");
+        assert!(ends >= 4, "expected episode ends, saw {ends}");
+    }
+
+    #[test]
+    fn heading_needs_a_goal_measured_from_one_body() {
+        let scene = mxt_compiler::compose::compile_env("ant_reach_4").expect("catalogue env");
+        let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
+        let err = SimEnvs::new(&scene, &cfg, 1).unwrap().with_heading_reward(10.0).err().expect("reach goals are measured from every foot");
+        let msg = err.to_string();
+        assert!(msg.contains("ant_reach_4") && msg.contains("heading needs one"), "{msg}");
+        assert!(SimEnvs::new(&scene, &cfg, 1).unwrap().with_heading_reward(0.0).is_ok(), "weight 0 is off");
     }
 }

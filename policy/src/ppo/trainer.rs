@@ -707,6 +707,11 @@ pub struct RunOptions {
     /// checkpoint stores the new rate, so later resumes keep it; the run is
     /// no longer identical to an uninterrupted one. Ignored on a fresh run.
     pub resume_lr: Option<f64>,
+    /// On resume, train on with this heading bonus weight
+    /// (`PpoConfig::heading_reward`) instead of the stored one, stored in
+    /// the checkpoint from then on; the caller's environments must apply
+    /// the same weight. Ignored on a fresh run.
+    pub resume_heading_reward: Option<f64>,
 }
 
 /// Seconds of rollouts and of gradient updates over every update in `rows`
@@ -781,6 +786,9 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
         if let Some(lr) = opts.resume_lr {
             p.config.adam.lr = lr;
             p.adam.config.lr = lr;
+        }
+        if let Some(w) = opts.resume_heading_reward {
+            p.config.heading_reward = w;
         }
         p
     } else {
