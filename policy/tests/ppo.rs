@@ -119,6 +119,17 @@ fn resumed_run_continues_bit_for_bit() {
     let (fa, fb) = (RunFiles::in_dir(&a), RunFiles::in_dir(&b));
     let (ca, cb) = (std::fs::read(&fa.checkpoint).unwrap(), std::fs::read(&fb.checkpoint).unwrap());
     assert!(ca == cb, "checkpoints differ after resume");
+    // Resuming a finished run trains nothing and keeps its summary; without
+    // one (a killed run) it evaluates the final policy for the new summary.
+    let kept = std::fs::read(&fa.summary).unwrap();
+    let again = go(&a, 4, true);
+    assert!(std::fs::read(&fa.summary).unwrap() == kept, "resuming a finished run rewrote its summary");
+    assert_eq!((again.updates, again.env_steps, again.stopped_early), (4, straight.env_steps, false));
+    assert!((again.wall_s - straight.wall_s).abs() <= 1e-9 * straight.wall_s, "not the run's own summary");
+    std::fs::remove_file(&fa.summary).unwrap();
+    let rewritten = go(&a, 4, true);
+    assert_eq!((rewritten.updates, rewritten.eval), (4, straight.eval), "the summary of a finished run lost its evaluation");
+    assert!(std::fs::read(&fa.checkpoint).unwrap() == ca, "resuming a finished run changed its checkpoint");
     // A run out of time stops at its first checkpoint (every 2 updates) and resumes bit for bit.
     let limited = dir.join("limited");
     let zero = RunOptions { time_limit: Some(std::time::Duration::ZERO), ..Default::default() };

@@ -727,6 +727,11 @@ pub fn training_seconds(rows: &[MetricRow]) -> (f64, f64) {
     })
 }
 
+/// The summary.json in `path`, if there is a readable one.
+fn read_summary(path: &Path) -> Option<RunSummary> {
+    serde_json::from_slice(&std::fs::read(path).ok()?).ok()
+}
+
 /// What a run reports at the end (also written to summary.json).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -757,7 +762,9 @@ pub struct RunSummary {
 ///
 /// With `opts.resume` and a checkpoint in `out_dir` the run continues from it:
 /// its stored config wins except `total_steps`; `run_info` must match the
-/// stored one. `eval_envs` (any batch size) runs the deterministic
+/// stored one. A resumed run that trains nothing returns the summary.json
+/// of the run when it matches, else evaluates the final policy for a new
+/// one. `eval_envs` (any batch size) runs the deterministic
 /// evaluations; without it none are made.
 #[allow(clippy::too_many_arguments)]
 pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
@@ -868,6 +875,18 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
     // A resumed finished run writes what is missing, e.g. a policy file its older program did not write.
     if metrics.last().map(|m| m.update) != Some(ppo.update) || !files.checkpoint.exists() || !files.policy.exists() {
         save(&ppo, &metrics)?;
+    }
+    if rollout_steps == 0 {
+        // Nothing was trained: the summary of the process that finished the
+        // run still holds, unless the run was killed before writing one (or
+        // resumed with other settings); then the final policy is evaluated so
+        // the new summary is not missing its result.
+        if let Some(done) = read_summary(&files.summary).filter(|s| s.updates == ppo.update && s.config == ppo.config) {
+            return Ok(done);
+        }
+        if let Some(ev) = eval_envs.as_deref_mut().filter(|_| last_eval.is_none()) {
+            last_eval = Some(ppo.expert().evaluate(ev, ppo.config.eval_episodes, eval_seed, true, EVAL_MAX_STEPS)?);
+        }
     }
     let summary = RunSummary {
         config: ppo.config.clone(),
