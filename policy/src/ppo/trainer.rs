@@ -884,7 +884,7 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
         if let Some(done) = read_summary(&files.summary).filter(|s| s.updates == ppo.update && s.config == ppo.config) {
             return Ok(done);
         }
-        if let Some(ev) = eval_envs.as_deref_mut().filter(|_| last_eval.is_none()) {
+        if let Some(ev) = eval_envs.filter(|_| last_eval.is_none()) {
             last_eval = Some(ppo.expert().evaluate(ev, ppo.config.eval_episodes, eval_seed, true, EVAL_MAX_STEPS)?);
         }
     }
