@@ -171,8 +171,6 @@ impl Checkpoint {
     }
 }
 
-/// Reads one little-endian f32 array per size from the front of `payload`
-/// and advances it (the caller has checked that the sizes fit).
 /// The JSON header and the payload of a file framed as `magic`, the header
 /// length (u64 LE), the JSON header, the payload: the layout every mxt
 /// checkpoint kind shares. `kind` names the file kind in errors.
@@ -194,6 +192,8 @@ pub(crate) fn read_framed<'a, H: serde::de::DeserializeOwned>(
     Ok((header, &rest[8 + hlen..]))
 }
 
+/// Reads one little-endian f32 array per size from the front of `payload`
+/// and advances it (the caller has checked that the sizes fit).
 pub(crate) fn take_f32_arrays(payload: &mut &[u8], sizes: &[usize]) -> Vec<Vec<f32>> {
     sizes
         .iter()

@@ -221,7 +221,8 @@ impl Envs for SimEnvs {
             self.distance[i] = now;
             if let Some(h) = self.heading {
                 let cos = h.cosine(self.vec.env(i));
-                if !out.done[i] && out.distance[i].is_finite() {
+                // A diverged step always ends its episode, so it earns nothing here either.
+                if !out.done[i] {
                     out.reward[i] += h.weight * (cos - self.heading_cos[i]) / 2.0;
                 }
                 self.heading_cos[i] = cos;
