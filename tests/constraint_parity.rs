@@ -1,7 +1,7 @@
 //! Contacts and constraint rows against MuJoCo 4.0.1, on states taken from
 //! MuJoCo rollouts (MuJoCo steps under random controls; its qpos and qvel are
 //! then set in mxt's Data): every MxT family on the floor, unimals, and
-//! random contact models from `mxt_sim::randgen`.
+//! random contact models from `mxt_oracle::randgen`.
 //!
 //! Contacts are matched by geom pair (then by order within the pair, which
 //! is MuJoCo's); rows by (type, id) for friction loss and limits, and through
@@ -17,8 +17,8 @@ use common::Oracle;
 use mxt_compiler::compose::compile_env;
 use mxt_compiler::mjcf::{read_mjcf_str, write_mjcf};
 use mxt_compiler::scene::Scene;
+use mxt_oracle::randgen::random_contact_mjcf;
 use mxt_sim::efc::ConstraintType;
-use mxt_sim::randgen::random_contact_mjcf;
 use mxt_sim::rng::Rng;
 use mxt_sim::{Data, Model};
 

@@ -9,10 +9,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use mxt_compiler::catalogue::Catalogue;
+use mxt_env::{Env, EnvConfig};
 use mxt_policy::batch::HostBatch;
 use mxt_policy::graph::EnvGraph;
 use mxt_policy::infer::stack_history;
-use mxt_sim::env::{Env, EnvConfig};
 
 #[test]
 fn env_observations_feed_the_policy_batching() {

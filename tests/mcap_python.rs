@@ -8,7 +8,7 @@ mod common;
 use std::path::PathBuf;
 use std::process::Command;
 
-use mxt_sim::record::RolloutReader;
+use mxt_record::RolloutReader;
 use serde_json::Value;
 
 fn tmp(name: &str) -> PathBuf {
@@ -29,7 +29,7 @@ fn rollout(out: &std::path::Path, encoding: &str) {
 
 fn python_read(path: &std::path::Path) -> Value {
     let python = common::oracle::oracle_python();
-    let script = common::oracle::repo_root().join("tests/oracle/read_rollout.py");
+    let script = common::oracle::repo_root().join("oracle/python/read_rollout.py");
     let o = Command::new(&python).arg(&script).arg(path).output().unwrap();
     assert!(o.status.success(), "read_rollout.py failed: {}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()

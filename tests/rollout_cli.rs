@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use mxt_sim::record::RolloutReader;
+use mxt_record::RolloutReader;
 
 fn mxt() -> Command {
     Command::new(env!("CARGO_BIN_EXE_mxt"))

@@ -1,6 +1,6 @@
 //! mxt-sim against MuJoCo, stage by stage (each stage from MuJoCo's own
 //! inputs) and over trajectories: scenes built in Rust, every unimal fixture,
-//! random models from `mxt_sim::randgen`, catalogue environments.
+//! random models from `mxt_oracle::randgen`, catalogue environments.
 
 mod common;
 
@@ -10,8 +10,8 @@ use std::path::PathBuf;
 use common::Oracle;
 use mxt_compiler::mjcf::{read_mjcf_str, write_mjcf};
 use mxt_compiler::scene::{Actuator, BiasType, Body, GainType, Geom, GeomType, Integrator, Joint, JointType, Scene};
-use mxt_sim::parity::{compare_model, compare_stages, compare_trajectory, random_state, Reference, Row};
-use mxt_sim::randgen::{random_mjcf_with, GenOptions};
+use mxt_oracle::parity::{compare_model, compare_stages, compare_trajectory, random_state, Row};
+use mxt_oracle::randgen::{random_mjcf_with, GenOptions};
 use mxt_sim::rng::Rng;
 use mxt_sim::{Data, Model};
 
@@ -20,35 +20,8 @@ const STAGE_TOL: f64 = 1e-9;
 /// Trajectory tolerance on qpos and qvel.
 const TRAJ_TOL: f64 = 1e-6;
 
-/// A model loaded in the test oracle.
-struct OracleRef<'a> {
-    o: &'a mut Oracle,
-    m: common::Model,
-}
-
-impl Reference for OracleRef<'_> {
-    fn set_state(&mut self, qpos: &[f64], qvel: &[f64], ctrl: &[f64]) -> Result<(), String> {
-        self.o.set_state(self.m, qpos, qvel, ctrl);
-        Ok(())
-    }
-    fn set_applied(&mut self, qfrc_applied: &[f64], xfrc_applied: &[f64]) -> Result<(), String> {
-        self.o.set_data(self.m, &[("qfrc_applied", qfrc_applied), ("xfrc_applied", xfrc_applied)]);
-        Ok(())
-    }
-    fn call(&mut self, function: &str, n: usize) -> Result<(), String> {
-        self.o.call(self.m, function, n);
-        Ok(())
-    }
-    fn data(&mut self, names: &[&str]) -> Result<BTreeMap<String, Vec<f64>>, String> {
-        Ok(self.o.data_fields(self.m, names).into_iter().map(|(k, f)| (k, f.data)).collect())
-    }
-    fn full_m(&mut self) -> Result<Vec<f64>, String> {
-        Ok(self.o.full_m(self.m).data)
-    }
-    fn model(&mut self, names: &[&str]) -> Result<BTreeMap<String, Vec<f64>>, String> {
-        Ok(self.o.model_fields(self.m, names).into_iter().map(|(k, f)| (k, f.data)).collect())
-    }
-}
+/// A model loaded in the test oracle, as the parity harness's reference.
+type OracleRef<'a> = mxt_oracle::client::Loaded<'a>;
 
 /// Worst error per (stage, field) over several checks.
 #[derive(Default)]
@@ -94,7 +67,7 @@ fn check_scene(o: &mut Oracle, scene: &Scene, xml: &str, what: &str, states: usi
     let mut d = Data::new(&model);
     let mut rng = Rng::new(seed);
     {
-        let mut r = OracleRef { o: &mut *o, m: handle };
+        let mut r = OracleRef::new(&mut *o, handle);
         let rows = compare_model(&model, &mut r).unwrap_or_else(|e| panic!("{what}: {e}"));
         worst.add(&rows, what);
         for k in 0..states {
@@ -319,7 +292,7 @@ fn check_trajectory(o: &mut Oracle, xml: &str, what: &str, steps: usize, seed: u
     // bodies spin fast enough for explicit gyroscopic terms to diverge.
     state.scale_inputs(0.3, 0.1);
     let errs = {
-        let mut r = OracleRef { o: &mut *o, m: handle };
+        let mut r = OracleRef::new(&mut *o, handle);
         compare_trajectory(&model, &mut d, &mut r, &state, steps, 100).unwrap_or_else(|e| panic!("{what}: {e}"))
     };
     o.free(handle);
@@ -372,7 +345,7 @@ fn built_scene_trajectories_match_mujoco() {
         let mut rng = Rng::new(5);
         let state = random_state(&model, &mut rng);
         let (ep, ev) = {
-            let mut r = OracleRef { o: &mut o, m: handle };
+            let mut r = OracleRef::new(&mut o, handle);
             // One step first: integrator differences show before any chaos can.
             let one = compare_trajectory(&model, &mut d, &mut r, &state, 1, 1).expect("one step");
             println!("{}: one step qpos {:.2e} qvel {:.2e}", scene.model, one.0, one.1);
@@ -449,7 +422,7 @@ fn catalogue_trajectories_match_mujoco() {
         let mut state = random_state(&model, &mut rng);
         state.scale_inputs(0.3, 0.1);
         let (ep, ev) = {
-            let mut r = OracleRef { o: &mut o, m: handle };
+            let mut r = OracleRef::new(&mut o, handle);
             compare_trajectory(&model, &mut d, &mut r, &state, 1000, 100).expect("trajectory")
         };
         o.free(handle);

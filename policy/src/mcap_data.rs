@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use mxt_compiler::mtg::Mtg;
 use mxt_compiler::{Error, Result};
-use mxt_sim::record::{EnvInfo, RolloutReader};
+use mxt_record::{EnvInfo, RolloutReader};
 
 use crate::dataset::{Dataset, Sample};
 use crate::graph::EnvGraph;

@@ -19,27 +19,22 @@
 // formulas are kept on purpose.
 #![allow(non_snake_case, clippy::needless_range_loop)]
 
-pub mod batch;
 pub mod collision;
 pub mod constraint;
 pub mod data;
 pub mod efc;
-pub mod env;
 pub mod forces;
 pub mod forward;
 pub mod inertia;
 pub mod integrate;
 pub mod kinematics;
 pub mod model;
-pub mod parity;
-pub mod randgen;
-pub mod record;
+pub mod physics;
 pub mod rng;
 pub mod solver;
 pub mod spatial;
 pub mod velocity;
 
-pub use batch::{step_checked, Batch, Instability};
 pub use data::Data;
 pub use forces::{actuation, passive, transmission};
 pub use forward::{forward, fwd_acceleration, fwd_actuation, fwd_constraint, fwd_position, fwd_velocity};
@@ -47,4 +42,5 @@ pub use inertia::{crb, factor_m, mul_m, solve_m};
 pub use integrate::{euler, implicitfast, integrate_pos, runge_kutta4, step};
 pub use kinematics::{com_pos, kinematics};
 pub use model::Model;
+pub use physics::{reset_data, step_checked, CpuPhysics, Field, Instability, Layout, Physics, PhysicsError};
 pub use velocity::{com_vel, rne};

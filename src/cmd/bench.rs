@@ -1,7 +1,7 @@
 //! `mxt bench compile`: how long mxt takes to compile the procedural catalogue
 //! (scene composition + MJCF + URDF + MTG) against how long MuJoCo takes to
 //! compile the same MJCF (`MjModel.from_xml_string`), both measured in this
-//! run. MuJoCo's side runs `tests/oracle/bench_compile.py` (embedded) under
+//! run. MuJoCo's side runs `oracle/python/bench_compile.py` (embedded) under
 //! the oracle Python.
 //!
 //! `mxt bench step`: steps per second of mxt, MuJoCo and Rapier on the same
@@ -22,7 +22,7 @@ mod rapier;
 mod step;
 
 /// MuJoCo's side of the benchmark.
-const BENCH_PY: &str = include_str!("../../tests/oracle/bench_compile.py");
+const BENCH_PY: &str = mxt_oracle::BENCH_COMPILE_PY;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -38,7 +38,7 @@ pub enum What {
     Step(step::StepArgs),
     /// Training samples/s of a policy (Transformer MTG v2, batch 256) on each built backend.
     Policy(crate::cmd::policy_bench::Args),
-    /// Control steps/s of a VecEnv of mixed environments (`mxt_sim::env`; module bench_envs).
+    /// Control steps/s of a VecEnv of mixed environments (`mxt_env`; module bench_envs).
     Envs(crate::cmd::bench_envs::EnvsArgs),
 }
 

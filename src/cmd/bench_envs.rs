@@ -1,12 +1,12 @@
 //! `mxt bench envs`: control steps per second of a `VecEnv` of mixed
 //! environments (every procedural morphology family and task family), with
 //! seeded random actions, on one thread and on all of rayon's threads
-//! (`mxt_sim::env::bench::measure`).
+//! (`mxt_env::bench::measure`).
 
 use anyhow::{bail, Context};
 use mxt_compiler::catalogue::Catalogue;
 use mxt_compiler::compose;
-use mxt_sim::env::{bench, EnvConfig};
+use mxt_env::{bench, EnvConfig};
 
 /// The mix, cycled to fill the batch.
 pub const MIX: [&str; 8] = [

@@ -14,8 +14,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use mxt_compiler::catalogue::Catalogue;
-use mxt_sim::env::eval::{self, DivisionEval};
-use mxt_sim::env::{Env, EnvConfig};
+use mxt_env::eval::{self, DivisionEval};
+use mxt_env::{Env, EnvConfig};
 use mxt_sim::rng::Rng;
 
 use crate::pipeline::evaluate::Policy;

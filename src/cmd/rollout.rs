@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use mxt_compiler::catalogue::Catalogue;
+use mxt_env::{episode_seed, Env, EnvConfig};
 use mxt_policy::graph::EnvGraph;
 use mxt_policy::infer::Inference;
 use mxt_policy::Cpu;
-use mxt_sim::env::{episode_seed, Env, EnvConfig};
-use mxt_sim::record::{env_goals, EnvInfo, ObsEncoding, Outcome, RecordOptions, Recorder, RecordingInfo};
+use mxt_record::{env_goals, EnvInfo, ObsEncoding, Outcome, RecordOptions, Recorder, RecordingInfo};
 use mxt_sim::rng::Rng;
 
 #[derive(clap::Args)]

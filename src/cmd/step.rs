@@ -3,13 +3,15 @@
 //! unlimited actuators) drawn from the seed.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
 use mxt_compiler::atomic::write_atomic;
 use mxt_compiler::mjcf::read_mjcf_file;
+use mxt_sim::physics::Physics;
 use mxt_sim::rng::Rng;
-use mxt_sim::{Data, Model};
+use mxt_sim::{CpuPhysics, Data, Model};
 use serde_json::json;
 
 #[derive(clap::Args)]
@@ -36,27 +38,41 @@ pub fn load_model(path: &Path) -> anyhow::Result<(Model, Data)> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (model, mut d) = load_model(&args.model)?;
+    let (model, d) = load_model(&args.model)?;
+    let model = Arc::new(model);
+    // One world of the batched-physics seam: checked steps as MuJoCo's mj_step
+    // (a divergence is reported and the world reset, never silent).
+    let mut physics = CpuPhysics::from_models(vec![model.clone()]);
+    physics.data_mut()[0] = d;
     let mut rng = Rng::new(args.seed);
     let keep = args.out.is_some();
     let (mut times, mut qpos, mut qvel, mut ctrl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut u = vec![0.0; model.nu];
     if keep {
+        let d = &physics.data()[0];
         times.push(d.time);
         qpos.push(d.qpos.clone());
         qvel.push(d.qvel.clone());
     }
+    let mut diverged = 0usize;
     let start = Instant::now();
     for _ in 0..args.steps {
-        for i in 0..model.nu {
+        for (i, c) in u.iter_mut().enumerate() {
             let (lo, hi) = if model.actuator_ctrllimited[i] {
                 (model.actuator_ctrlrange[2 * i], model.actuator_ctrlrange[2 * i + 1])
             } else {
                 (-1.0, 1.0)
             };
-            d.ctrl[i] = rng.range(lo, hi);
+            *c = rng.range(lo, hi);
         }
-        mxt_sim::step(&model, &mut d);
+        for bad in physics.rollout(&u, 1)? {
+            diverged += 1;
+            if diverged <= 3 {
+                eprintln!("warning: {bad}");
+            }
+        }
         if keep {
+            let d = &physics.data()[0];
             times.push(d.time);
             qpos.push(d.qpos.clone());
             qvel.push(d.qvel.clone());
@@ -64,9 +80,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let wall = start.elapsed().as_secs_f64();
-    if !d.qpos.iter().chain(&d.qvel).all(|x| x.is_finite()) {
-        eprintln!("warning: the state is not finite after {} steps", args.steps);
+    if diverged > 3 {
+        eprintln!("warning: {diverged} divergences in {} steps (the first 3 shown)", args.steps);
     }
+    let d = &physics.data()[0];
     match &args.out {
         Some(path) => {
             let traj = json!({

@@ -195,8 +195,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 mod sim {
+    use mxt_env::EnvConfig;
     use mxt_policy::ppo::sim::{SimEnvs, PPO_OBS_CONFIG};
-    use mxt_sim::env::EnvConfig;
 
     use super::*;
 

@@ -25,10 +25,10 @@ use anyhow::Context;
 use indicatif::ProgressBar;
 use mxt_compiler::mtg::State;
 use mxt_compiler::scene::Scene;
+use mxt_env::{episode_seed, Env};
 use mxt_policy::ppo::Expert;
 use mxt_policy::Cpu;
-use mxt_sim::env::{episode_seed, Env};
-use mxt_sim::record::{env_goals, poses, EnvInfo, Outcome, RecordOptions, Recorder, RecordingInfo};
+use mxt_record::{env_goals, poses, EnvInfo, Outcome, RecordOptions, Recorder, RecordingInfo};
 use mxt_sim::rng::Rng;
 use rayon::prelude::*;
 

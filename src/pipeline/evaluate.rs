@@ -13,8 +13,8 @@ use mxt_policy::ppo::Expert;
 use mxt_policy::{Cpu, CpuTrain};
 
 use super::expert::expert_env_config;
-use mxt_sim::env::eval::{evaluate_batched, EnvEval};
-use mxt_sim::env::{Env, EnvConfig};
+use mxt_env::eval::{evaluate_batched, EnvEval};
+use mxt_env::{Env, EnvConfig};
 use mxt_sim::rng::Rng;
 
 /// Copies per environment at most (the episodes of one environment run on them in lockstep).

@@ -12,11 +12,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use mxt_compiler::scene::Scene;
+use mxt_env::{Env, EnvConfig};
 use mxt_policy::ppo::sim::{SimEnvs, PPO_OBS_CONFIG};
 use mxt_policy::ppo::trainer::load_expert;
 use mxt_policy::ppo::{Expert, PpoConfig, RunFiles, RunOptions, RunSummary};
 use mxt_policy::{Cpu, CpuTrain};
-use mxt_sim::env::{Env, EnvConfig};
 
 use super::preset::ExpertStage;
 

@@ -23,10 +23,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use mxt_compiler::atomic::write_atomic;
 use mxt_compiler::catalogue::Catalogue;
 use mxt_compiler::scene::Scene;
+use mxt_env::eval::EnvEval;
+use mxt_env::{Env, EnvConfig};
 use mxt_policy::train::{RunSpec, TrainOptions};
 use mxt_policy::CpuTrain;
-use mxt_sim::env::eval::EnvEval;
-use mxt_sim::env::{Env, EnvConfig};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 use preset::{ObsSpec, Preset};

@@ -1,5 +1,5 @@
 //! Shared helpers of the MJCF tests: where the fixtures are, and the MuJoCo
-//! oracle (`tests/oracle/compiled_fields.py` run by the project's Python).
+//! oracle (`oracle/python/compiled_fields.py` run by the project's Python).
 
 #![allow(dead_code)]
 
@@ -48,7 +48,7 @@ pub fn python() -> PathBuf {
 }
 
 fn script() -> PathBuf {
-    repo().join("tests/oracle/compiled_fields.py")
+    repo().join("oracle/python/compiled_fields.py")
 }
 
 /// The installed dm_control suite folder.

@@ -27,7 +27,7 @@
 
 use mxt_compiler::scene::Scene;
 use mxt_compiler::{Error, Result};
-use mxt_sim::env::{Env, EnvConfig, VecEnv};
+use mxt_env::{Env, EnvConfig, EnvTask, VecEnv};
 
 use super::{EnvStep, Envs};
 
@@ -60,7 +60,7 @@ struct Heading {
 }
 
 impl Heading {
-    fn of(env: &Env, weight: f64) -> Result<Heading> {
+    fn of(env: &EnvTask, weight: f64) -> Result<Heading> {
         let ctx = || format!("heading reward on environment '{}'", env.name());
         let goal = env.goal_specs().first().ok_or_else(|| Error::invalid(ctx(), "the task has no goal"))?;
         let [target] = goal.targets.as_slice() else {
@@ -85,7 +85,7 @@ impl Heading {
 
     /// Cosine between the root's heading and the direction to the goal, in
     /// the ground plane (0 when either is degenerate).
-    fn cosine(&self, env: &Env) -> f64 {
+    fn cosine(&self, env: &EnvTask) -> f64 {
         let p = |b: usize| env.bodies()[b].xipos;
         let (root, child, goal) = (p(self.root), p(self.child), p(self.goal));
         let (hx, hy) = (root[0] - child[0], root[1] - child[1]);
@@ -126,7 +126,7 @@ impl SimEnvs {
         }
         let n = envs.len();
         let vec = VecEnv::from_envs(envs, 0)?;
-        let distance = vec.envs().iter().map(Env::normalized_distance).collect();
+        let distance = vec.envs().iter().map(EnvTask::normalized_distance).collect();
         Ok(SimEnvs {
             vec,
             obs_dim,
@@ -192,8 +192,8 @@ impl Envs for SimEnvs {
     fn reset(&mut self, seed: u64) -> Result<Vec<f64>> {
         // Env::reset restores the model's reference state, so the clones'
         // current state does not matter.
-        self.vec = VecEnv::from_envs(self.vec.envs().to_vec(), seed)?;
-        self.distance = self.vec.envs().iter().map(Env::normalized_distance).collect();
+        self.vec = VecEnv::from_tasks(self.vec.envs().to_vec(), seed)?;
+        self.distance = self.vec.envs().iter().map(EnvTask::normalized_distance).collect();
         self.heading_cos = self.heading_cosines();
         Ok(self.flat_obs())
     }
@@ -250,7 +250,7 @@ mod tests {
         let (mut plain, mut shaped) = (envs(0.0), envs(50.0));
         plain.reset(7).unwrap();
         shaped.reset(7).unwrap();
-        let mut before: Vec<f64> = shaped.vec_env().envs().iter().map(Env::normalized_distance).collect();
+        let mut before: Vec<f64> = shaped.vec_env().envs().iter().map(EnvTask::normalized_distance).collect();
         let actions: Vec<f64> = (0..2 * plain.action_dim()).map(|k| ((k as f64) * 0.7).sin()).collect();
         let (mut moved, mut ends) = (0.0, 0);
         for _ in 0..20 {
@@ -263,7 +263,7 @@ mod tests {
                 moved += gained.abs();
                 ends += usize::from(b.done[i]);
             }
-            before = shaped.vec_env().envs().iter().map(Env::normalized_distance).collect();
+            before = shaped.vec_env().envs().iter().map(EnvTask::normalized_distance).collect();
         }
         assert!(moved > 0.0, "the actions never changed the distance, so the test checks nothing");
         assert!(ends >= 4, "expected episode ends within 20 steps of 6-step episodes, saw {ends}");

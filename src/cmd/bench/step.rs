@@ -13,13 +13,16 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use mxt_compiler::{compose, mjcf};
-use mxt_sim::batch::{step_checked, Batch, Instability};
+use std::sync::Arc;
+
+use mxt_sim::physics::{Instability, Physics};
 use mxt_sim::rng::Rng;
+use mxt_sim::CpuPhysics;
 use mxt_sim::{Data, Model};
 use serde_json::{json, Value};
 
 /// MuJoCo's side of the benchmark.
-const BENCH_PY: &str = include_str!("../../../tests/oracle/bench_step.py");
+const BENCH_PY: &str = mxt_oracle::BENCH_STEP_PY;
 
 /// The default scenes: one per agent family with contacts on the ground.
 pub const DEFAULT_ENVS: [&str; 3] = ["ant_reach_4", "centipede_touch_4", "claw_reach_4"];
@@ -92,31 +95,36 @@ fn controls(nu: usize, steps: usize, seed: u64) -> Vec<f64> {
 
 fn measure_mxt(m: &Model, ctrl: &[f64], sz: &Sizes, threads: &[usize]) -> anyhow::Result<MxtFigures> {
     let (nu, t) = (m.nu, sz.steps);
+    let shared = Arc::new(m.clone());
     let mut instabilities = Vec::new();
     // Counts from one untimed pass (the timed loops do nothing but step).
     let (mut ncon, mut nefc) = (0usize, 0usize);
     {
-        let mut d = Data::new(m);
+        let mut p = CpuPhysics::new(shared.clone(), 1);
         for k in 0..t {
-            d.ctrl.copy_from_slice(&ctrl[k * nu..(k + 1) * nu]);
-            if let Err(e) = step_checked(m, &mut d) {
-                instabilities.push(e);
-            }
-            ncon += d.contact.len();
-            nefc += d.efc.nefc;
+            instabilities.extend_from_slice(p.rollout(&ctrl[k * nu..(k + 1) * nu], 1)?);
+            ncon += p.data()[0].contact.len();
+            nefc += p.data()[0].efc.nefc;
         }
     }
+    // Both figures go through the batched-physics seam (`Physics::rollout`),
+    // the path environments take: one world, then `batch` worlds.
     let single = best_sps(
         sz.rounds,
         t,
-        || Data::new(m),
-        |d| {
-            for k in 0..t {
-                d.ctrl.copy_from_slice(&ctrl[k * nu..(k + 1) * nu]);
-                let _ = std::hint::black_box(step_checked(m, d));
-            }
+        || CpuPhysics::new(shared.clone(), 1),
+        |p| {
+            let _ = std::hint::black_box(p.rollout(ctrl, t));
         },
     );
+    // World `w` starts `CTRL_OFFSET * w` steps into the control sequence.
+    let mut seq = vec![0.0; t * sz.batch * nu];
+    for k in 0..t {
+        for w in 0..sz.batch {
+            let s = (k + CTRL_OFFSET * w) % t;
+            seq[(k * sz.batch + w) * nu..(k * sz.batch + w + 1) * nu].copy_from_slice(&ctrl[s * nu..(s + 1) * nu]);
+        }
+    }
     let mut batch = Vec::new();
     for &nt in threads {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(nt).build().context("building the rayon pool")?;
@@ -124,19 +132,17 @@ fn measure_mxt(m: &Model, ctrl: &[f64], sz: &Sizes, threads: &[usize]) -> anyhow
         let sps = best_sps(
             sz.rounds,
             sz.batch * t,
-            || Batch::new(m, sz.batch),
-            |b| {
+            || CpuPhysics::new(shared.clone(), sz.batch),
+            |p| {
                 pool.install(|| {
-                    let w = b.step_n_with(t, |env, k, d| {
-                        let s = (k + CTRL_OFFSET * env) % t;
-                        d.ctrl.copy_from_slice(&ctrl[s * nu..(s + 1) * nu]);
-                    });
-                    warned.extend_from_slice(w);
+                    if let Ok(w) = p.rollout(&seq, t) {
+                        warned.extend_from_slice(w);
+                    }
                 })
             },
         );
         if nt == threads[0] {
-            instabilities.extend(warned.iter().take(sz.batch));
+            instabilities.extend(warned.iter().take(sz.batch).cloned());
         }
         batch.push((nt, sps));
     }
@@ -226,7 +232,7 @@ fn bench_env(name: &str, python: &PathBuf, sz: &Sizes, threads: &[usize], seed: 
     let instab: Vec<Value> = mxt
         .instabilities
         .iter()
-        .map(|w| json!({"env": w.env, "time": w.time, "field": w.field.name(), "index": w.index, "value": w.value.to_string()}))
+        .map(|w| json!({"env": w.world, "time": w.time, "field": w.field.name(), "index": w.index, "value": w.value.to_string()}))
         .collect();
     Ok(json!({
         "env": name,

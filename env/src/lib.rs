@@ -4,7 +4,7 @@
 //! - [`Env`]: one environment. `reset(seed)` samples goals and objects from the
 //!   task's samplers (a new draw at every reset, from the seed only);
 //!   `step(action)` clips the action to `ctrlrange`, runs `frame_skip` physics
-//!   steps ([`crate::step`]), then computes the reward terms, success and the
+//!   steps ([`mxt_sim::step`]), then computes the reward terms, success and the
 //!   episode flags of the original (facts section 6).
 //! - [`VecEnv`]: many environments (mixed morphologies and tasks) stepped in
 //!   parallel with rayon, auto-reset, deterministic given the seed whatever the
@@ -18,18 +18,19 @@ mod vec;
 
 pub use vec::{episode_seed, BatchObs, EpisodeEnd, VecEnv};
 
+use std::sync::Arc;
+
 use mxt_compiler::math;
 use mxt_compiler::mtg::{self, BodyState, Mtg, State};
 use mxt_compiler::scene::{JointType, Scene, Vec3};
 use mxt_compiler::task::{Goal, Metric, RewardKind, Sampler, Task};
 use mxt_compiler::{Error, Result};
 
-use crate::data::Data;
-use crate::model::Model;
-use crate::rng::Rng;
+use mxt_sim::physics::Physics;
+use mxt_sim::rng::Rng;
+use mxt_sim::{CpuPhysics, Data, Model};
 
-/// MuJoCo's `mjMAXVAL`: a state component beyond it counts as diverged (`mj_checkPos`).
-pub const MAX_VAL: f64 = 1e10;
+pub use mxt_sim::physics::{Instability, MAX_VAL};
 
 /// How an environment is observed and stepped.
 #[derive(Clone, Debug, PartialEq)]
@@ -63,31 +64,6 @@ pub struct Step {
     /// Set when the simulation diverged during this step; the episode is over
     /// and the environment must be reset.
     pub instability: Option<Instability>,
-}
-
-/// A diverged simulation (MuJoCo's `mj_checkPos` / `mj_checkVel` / `mj_checkAcc`:
-/// NaN, infinity or a magnitude above [`MAX_VAL`]).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Instability {
-    /// The environment's name.
-    pub env: String,
-    /// Simulation time of the physics step that diverged.
-    pub time: f64,
-    /// `qpos`, `qvel` or `qacc`.
-    pub field: &'static str,
-    /// Index into that field.
-    pub index: usize,
-    pub value: f64,
-}
-
-impl std::fmt::Display for Instability {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "environment '{}': simulation diverged at t = {:.4}: {}[{}] = {}",
-            self.env, self.time, self.field, self.index, self.value
-        )
-    }
 }
 
 /// A goal slot resolved to body ids.
@@ -126,14 +102,43 @@ struct RewardRt {
     offset: f64,
 }
 
-/// One MxT-Bench environment: model, state, task and MTG observation.
+/// The state a world starts an episode from: the model's reference state
+/// with the task's goals and objects placed (`mj_resetData`, then the draws).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorldStart {
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+    pub mocap_pos: Vec<f64>,
+    pub mocap_quat: Vec<f64>,
+}
+
+/// What a task reads of its world after a step: MuJoCo-named arrays of the
+/// current state (kinematics recomputed for `qpos` and `qvel` as they are).
+#[derive(Clone, Copy, Debug)]
+pub struct WorldView<'a> {
+    pub qpos: &'a [f64],
+    pub qvel: &'a [f64],
+    pub xipos: &'a [f64],
+    pub xquat: &'a [f64],
+    pub cvel: &'a [f64],
+    pub subtree_com: &'a [f64],
+}
+
+impl<'a> WorldView<'a> {
+    /// The view of one world's [`Data`].
+    pub fn of_data(d: &'a Data) -> WorldView<'a> {
+        WorldView { qpos: &d.qpos, qvel: &d.qvel, xipos: &d.xipos, xquat: &d.xquat, cvel: &d.cvel, subtree_com: &d.subtree_com }
+    }
+}
+
+/// The task side of one MxT-Bench environment, without its physics: goals,
+/// placements, reward and success terms, episode bookkeeping and the MTG
+/// observation of one world. An [`Env`] is an `EnvTask` with a one-world
+/// physics of its own; a [`VecEnv`] drives many over one batched [`Physics`].
 #[derive(Clone, Debug)]
-pub struct Env {
+pub struct EnvTask {
     name: String,
-    model: Model,
-    data: Data,
-    /// The state `reset` starts from (every buffer as `Data::new` leaves it).
-    data0: Data,
+    model: Arc<Model>,
     mtg: Mtg,
     task: Task,
     cfg: EnvConfig,
@@ -149,7 +154,12 @@ pub struct Env {
     placements: Vec<Placement>,
     reward: Vec<RewardRt>,
     ctrl_range: Vec<Option<[f64; 2]>>,
+    /// The start of the current episode (kept to reuse its buffers).
+    start: WorldStart,
+    /// The state last observed: per body, and qpos/qvel.
     bodies: Vec<BodyState>,
+    qpos: Vec<f64>,
+    qvel: Vec<f64>,
     /// `rows x (width * history)`: per row its frames, newest first.
     obs: Vec<f64>,
     steps: u32,
@@ -158,16 +168,18 @@ pub struct Env {
     seed: u64,
 }
 
-impl Env {
-    /// The environment of `scene` (which must carry a task) observed as `cfg` says.
-    pub fn new(scene: &Scene, cfg: &EnvConfig) -> Result<Env> {
+impl EnvTask {
+    /// The task of `scene` (which must carry a task) observed as `cfg` says,
+    /// with its model. Not yet observed: call [`EnvTask::begin_episode`] and
+    /// [`EnvTask::observe`] (as [`Env::reset`] does) before reading it.
+    pub fn new(scene: &Scene, cfg: &EnvConfig) -> Result<EnvTask> {
         let ctx = format!("environment '{}'", scene.model);
         let task = scene.task.clone().ok_or_else(|| Error::invalid(&ctx, "the scene has no task"))?;
         if cfg.history == 0 {
             return Err(Error::invalid(&ctx, "history must be at least 1 frame"));
         }
         let compiled = mxt_compiler::compiled::compile(scene)?;
-        let model = Model::from_compiled(scene, &compiled)?;
+        let model = Arc::new(Model::from_compiled(scene, &compiled)?);
         let mtg = mtg::build_mtg_compiled(scene, &compiled)?;
         let layout = mtg.layout(&cfg.obs)?;
         let (rows, width) = (layout.row_count, layout.width);
@@ -252,13 +264,19 @@ impl Env {
             .map(|i| model.actuator_ctrllimited[i].then(|| [model.actuator_ctrlrange[2 * i], model.actuator_ctrlrange[2 * i + 1]]))
             .collect();
         let frame_skip = if cfg.frame_skip == 0 { task.frame_skip.max(1) } else { cfg.frame_skip };
-        let data = Data::new(&model);
         let zero = BodyState { xipos: [0.0; 3], xquat: [1.0, 0.0, 0.0, 0.0], linvel: [0.0; 3], angvel: [0.0; 3] };
-        let mut env = Env {
+        let start = WorldStart {
+            qpos: model.qpos0.clone(),
+            qvel: vec![0.0; model.nv],
+            mocap_pos: vec![0.0; 3 * model.nmocap],
+            mocap_quat: vec![0.0; 4 * model.nmocap],
+        };
+        Ok(EnvTask {
             name: scene.model.clone(),
             bodies: vec![zero; model.nbody],
-            data0: data.clone(),
-            data,
+            qpos: model.qpos0.clone(),
+            qvel: vec![0.0; model.nv],
+            start,
             model,
             obs: vec![0.0; rows * width * cfg.history],
             episode_length: task.episode_length.max(1),
@@ -278,30 +296,39 @@ impl Env {
             episode_return: 0.0,
             done: false,
             seed: 0,
-        };
-        env.reset(0);
-        Ok(env)
+        })
     }
 
-    /// Starts an episode: the model's reference state (the agent in its
-    /// default pose, at rest), goals and objects drawn from the task's
-    /// samplers with `seed`; returns the observation.
-    pub fn reset(&mut self, seed: u64) -> &[f64] {
-        self.data.clone_from(&self.data0);
+    /// Starts an episode with `seed`: the model's reference state (the agent
+    /// in its default pose, at rest) with goals and objects drawn from the
+    /// task's samplers (a new draw at every reset, from the seed only). Returns
+    /// the state to write into the world after resetting it; observe it next.
+    pub fn begin_episode(&mut self, seed: u64) -> &WorldStart {
+        let m = &*self.model;
+        let st = &mut self.start;
+        st.qpos.copy_from_slice(&m.qpos0);
+        st.qvel.fill(0.0);
+        for b in 0..m.nbody {
+            if let Ok(k) = usize::try_from(m.body_mocapid[b]) {
+                st.mocap_pos[3 * k..3 * k + 3].copy_from_slice(&m.body_pos[3 * b..3 * b + 3]);
+                st.mocap_quat[4 * k..4 * k + 4].copy_from_slice(&m.body_quat[4 * b..4 * b + 4]);
+            }
+        }
         let mut rng = Rng::new(seed);
         for i in 0..self.placements.len() {
             let p = &self.placements[i];
-            let reference = p.reference.map(|r| self.placed_pos(r));
+            let reference = p.reference.map(|r| placed_pos(&self.placements, &self.start, r));
             let pos = sample(&p.sampler, reference, &mut rng);
+            let st = &mut self.start;
             match p.at {
                 Place::Mocap(k) => {
-                    self.data.mocap_pos[3 * k..3 * k + 3].copy_from_slice(&pos);
-                    self.data.mocap_quat[4 * k..4 * k + 4].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+                    st.mocap_pos[3 * k..3 * k + 3].copy_from_slice(&pos);
+                    st.mocap_quat[4 * k..4 * k + 4].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
                 }
                 Place::Free(q, v) => {
-                    self.data.qpos[q..q + 3].copy_from_slice(&pos);
-                    self.data.qpos[q + 3..q + 7].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
-                    self.data.qvel[v..v + 6].fill(0.0);
+                    st.qpos[q..q + 3].copy_from_slice(&pos);
+                    st.qpos[q + 3..q + 7].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+                    st.qvel[v..v + 6].fill(0.0);
                 }
             }
         }
@@ -309,24 +336,13 @@ impl Env {
         self.episode_return = 0.0;
         self.done = false;
         self.seed = seed;
-        self.refresh_bodies();
-        self.push_frame(true);
-        &self.obs
+        &self.start
     }
 
-    /// Where body `b` was placed this reset (its mocap or free-joint position).
-    fn placed_pos(&self, b: usize) -> Vec3 {
-        match self.placements.iter().find(|p| p.body == b).map(|p| p.at) {
-            Some(Place::Mocap(k)) => [self.data.mocap_pos[3 * k], self.data.mocap_pos[3 * k + 1], self.data.mocap_pos[3 * k + 2]],
-            Some(Place::Free(q, _)) => [self.data.qpos[q], self.data.qpos[q + 1], self.data.qpos[q + 2]],
-            None => [1.0, 0.0, 0.0],
-        }
-    }
-
-    /// One control step with `action` in ctrl order (`action_dim` values,
-    /// clipped to each actuator's `ctrlrange`). An error for a wrong length, a
-    /// non-finite value, or stepping an episode that is over.
-    pub fn step(&mut self, action: &[f64]) -> Result<Step> {
+    /// The controls of `action` (ctrl order, `action_dim` values) clipped to
+    /// each actuator's `ctrlrange`, into `ctrl`. An error for a wrong length,
+    /// a non-finite value, or an episode that is over.
+    pub fn ctrl_of(&self, action: &[f64], ctrl: &mut [f64]) -> Result<()> {
         if self.done {
             return Err(Error::invalid(self.ctx(), "the episode is over; call reset before stepping again"));
         }
@@ -339,20 +355,27 @@ impl Env {
         if let Some(i) = action.iter().position(|a| !a.is_finite()) {
             return Err(Error::invalid(self.ctx(), format!("action[{i}] is {}", action[i])));
         }
-        for (i, (&a, r)) in action.iter().zip(&self.ctrl_range).enumerate() {
-            self.data.ctrl[i] = match r {
+        for ((c, &a), r) in ctrl.iter_mut().zip(action).zip(&self.ctrl_range) {
+            *c = match r {
                 Some([lo, hi]) => a.clamp(*lo, *hi),
                 None => a,
             };
         }
-        for _ in 0..self.frame_skip {
-            crate::step(&self.model, &mut self.data);
-            if let Some(bad) = self.check() {
-                self.done = true;
-                return Ok(Step { reward: 0.0, terminated: false, truncated: true, success: false, instability: Some(bad) });
-            }
-        }
-        self.refresh_bodies();
+        Ok(())
+    }
+
+    /// Ends the control step whose physics diverged: the episode is over,
+    /// truncated, with no reward.
+    pub fn diverged(&mut self, bad: Instability) -> Step {
+        self.done = true;
+        Step { reward: 0.0, terminated: false, truncated: true, success: false, instability: Some(bad) }
+    }
+
+    /// Ends a control step whose physics went well: observes `view` (the
+    /// state after the step, kinematics recomputed), then the reward, success
+    /// and episode flags.
+    pub fn finish_step(&mut self, view: WorldView) -> Step {
+        self.observe(view, false);
         self.steps += 1;
         let success = self.success();
         let mut reward = self.reward();
@@ -362,15 +385,15 @@ impl Env {
         self.episode_return += reward;
         let truncated = !success && self.steps >= self.episode_length;
         self.done = success || truncated;
-        self.push_frame(false);
-        Ok(Step { reward, terminated: success, truncated, success, instability: None })
+        Step { reward, terminated: success, truncated, success, instability: None }
     }
 
-    /// [`Env::step`] from one output per observation row (a graph policy's
-    /// output): action `a` is the value of the row that carries it.
-    pub fn step_rows(&mut self, per_row: &[f64]) -> Result<Step> {
-        let action = self.actions_from_rows(per_row)?;
-        self.step(&action)
+    /// The per-body state the task and the MTG read, from `view`, observed
+    /// into the newest history slot (older frames move back one); with
+    /// `fill` (after a reset), into every slot.
+    pub fn observe(&mut self, view: WorldView, fill: bool) {
+        self.refresh_bodies(view);
+        self.push_frame(fill);
     }
 
     /// The action (ctrl order) from one value per observation row.
@@ -381,36 +404,22 @@ impl Env {
         Ok(self.action_rows.iter().map(|&r| per_row[r]).collect())
     }
 
-    /// `mj_checkPos`, `mj_checkVel`, `mj_checkAcc`: the first bad entry.
-    fn check(&self) -> Option<Instability> {
-        let d = &self.data;
-        for (field, v) in [("qpos", &d.qpos), ("qvel", &d.qvel), ("qacc", &d.qacc)] {
-            if let Some(i) = v.iter().position(|x| x.is_nan() || x.abs() > MAX_VAL) {
-                return Some(Instability { env: self.name.clone(), time: d.time, field, index: i, value: v[i] });
-            }
-        }
-        None
-    }
-
-    /// Recomputes the kinematics and velocities of the current `qpos`, `qvel`
-    /// and mocap poses, and the per-body state the task and the MTG read.
-    fn refresh_bodies(&mut self) {
-        let (m, d) = (&self.model, &mut self.data);
-        crate::kinematics(m, d);
-        crate::com_pos(m, d);
-        crate::com_vel(m, d);
+    fn refresh_bodies(&mut self, v: WorldView) {
+        let m = &*self.model;
+        self.qpos.copy_from_slice(v.qpos);
+        self.qvel.copy_from_slice(v.qvel);
         let v3 = |a: &[f64], i: usize| [a[3 * i], a[3 * i + 1], a[3 * i + 2]];
         for (b, out) in self.bodies.iter_mut().enumerate() {
             // mj_objectVelocity(mjOBJ_BODY, flg_local = 0): cvel is about the
             // subtree com of the body's tree root; shift it to the body's com.
-            let xipos = v3(&d.xipos, b);
-            let c = v3(&d.subtree_com, m.body_rootid[b]);
-            let cv = &d.cvel[6 * b..6 * b + 6];
+            let xipos = v3(v.xipos, b);
+            let c = v3(v.subtree_com, m.body_rootid[b]);
+            let cv = &v.cvel[6 * b..6 * b + 6];
             let ang = [cv[0], cv[1], cv[2]];
             let lin = math::sub([cv[3], cv[4], cv[5]], math::cross(math::sub(xipos, c), ang));
             *out = BodyState {
                 xipos,
-                xquat: [d.xquat[4 * b], d.xquat[4 * b + 1], d.xquat[4 * b + 2], d.xquat[4 * b + 3]],
+                xquat: [v.xquat[4 * b], v.xquat[4 * b + 1], v.xquat[4 * b + 2], v.xquat[4 * b + 3]],
                 linvel: lin,
                 angvel: ang,
             };
@@ -420,7 +429,7 @@ impl Env {
     /// Observes the current state into the newest history slot (older frames
     /// move back one slot); with `fill`, into every slot (after a reset).
     fn push_frame(&mut self, fill: bool) {
-        let state = State { bodies: &self.bodies, qpos: &self.data.qpos, qvel: &self.data.qvel };
+        let state = State { bodies: &self.bodies, qpos: &self.qpos, qvel: &self.qvel };
         // The layout and state sizes are checked in `new`, so observe cannot fail here.
         let frame = match self.mtg.observe(&self.cfg.obs, &state) {
             Ok(f) => f,
@@ -443,14 +452,6 @@ impl Env {
 
     fn ctx(&self) -> String {
         format!("environment '{}'", self.name)
-    }
-
-    /// Recomputes everything derived from the state after `data_mut` edits
-    /// (kinematics, body states, the newest observation frame), so that
-    /// [`Env::reward`], [`Env::success`] and the distances see the new state.
-    pub fn sync(&mut self) {
-        self.refresh_bodies();
-        self.push_frame(false);
     }
 
     /// The reward terms at the current state (without the success bonus), in task order.
@@ -636,19 +637,122 @@ impl Env {
         &self.model
     }
 
-    /// The simulator state.
-    pub fn data(&self) -> &Data {
-        &self.data
-    }
-
-    /// The simulator state, writable (call [`Env::sync`] after editing it).
-    pub fn data_mut(&mut self) -> &mut Data {
-        &mut self.data
+    /// The simulator model, shared (to build a batch of it).
+    pub fn model_arc(&self) -> &Arc<Model> {
+        &self.model
     }
 
     /// Per-body state (MuJoCo body order) of the last refresh.
     pub fn bodies(&self) -> &[BodyState] {
         &self.bodies
+    }
+}
+
+/// One MxT-Bench environment: an [`EnvTask`] (its methods are reached
+/// through `Deref`) and a one-world [`CpuPhysics`] of its own.
+#[derive(Clone, Debug)]
+pub struct Env {
+    task: EnvTask,
+    physics: CpuPhysics,
+}
+
+impl std::ops::Deref for Env {
+    type Target = EnvTask;
+    fn deref(&self) -> &EnvTask {
+        &self.task
+    }
+}
+
+impl std::ops::DerefMut for Env {
+    fn deref_mut(&mut self) -> &mut EnvTask {
+        &mut self.task
+    }
+}
+
+impl Env {
+    /// The environment of `scene` (which must carry a task) observed as `cfg`
+    /// says, reset with seed 0.
+    pub fn new(scene: &Scene, cfg: &EnvConfig) -> Result<Env> {
+        let task = EnvTask::new(scene, cfg)?;
+        let physics = CpuPhysics::new(task.model.clone(), 1);
+        let mut env = Env { task, physics };
+        env.reset(0);
+        Ok(env)
+    }
+
+    /// Starts an episode: the model's reference state (the agent in its
+    /// default pose, at rest), goals and objects drawn from the task's
+    /// samplers with `seed`; returns the observation.
+    pub fn reset(&mut self, seed: u64) -> &[f64] {
+        let model = self.task.model.clone();
+        let start = self.task.begin_episode(seed);
+        let d = &mut self.physics.data_mut()[0];
+        mxt_sim::reset_data(&model, d);
+        d.qpos.copy_from_slice(&start.qpos);
+        d.qvel.copy_from_slice(&start.qvel);
+        d.mocap_pos.copy_from_slice(&start.mocap_pos);
+        d.mocap_quat.copy_from_slice(&start.mocap_quat);
+        self.physics.kinematics();
+        self.task.observe(WorldView::of_data(&self.physics.data()[0]), true);
+        &self.task.obs
+    }
+
+    /// One control step with `action` in ctrl order (`action_dim` values,
+    /// clipped to each actuator's `ctrlrange`): `frame_skip` checked physics
+    /// steps, then the task's terms. An error for a wrong length, a non-finite
+    /// value, or stepping an episode that is over.
+    pub fn step(&mut self, action: &[f64]) -> Result<Step> {
+        self.task.ctrl_of(action, &mut self.physics.data_mut()[0].ctrl)?;
+        if let Some(bad) = self.physics.step(self.task.frame_skip as usize).first() {
+            let bad = bad.clone();
+            return Ok(self.task.diverged(bad));
+        }
+        self.physics.kinematics();
+        Ok(self.task.finish_step(WorldView::of_data(&self.physics.data()[0])))
+    }
+
+    /// [`Env::step`] from one output per observation row (a graph policy's
+    /// output): action `a` is the value of the row that carries it.
+    pub fn step_rows(&mut self, per_row: &[f64]) -> Result<Step> {
+        let action = self.task.actions_from_rows(per_row)?;
+        self.step(&action)
+    }
+
+    /// Recomputes everything derived from the state after `data_mut` edits
+    /// (kinematics, body states, the newest observation frame), so that
+    /// [`EnvTask::reward`], [`EnvTask::success`] and the distances see the new state.
+    pub fn sync(&mut self) {
+        self.physics.kinematics();
+        self.task.observe(WorldView::of_data(&self.physics.data()[0]), false);
+    }
+
+    /// The task side.
+    pub fn env_task(&self) -> &EnvTask {
+        &self.task
+    }
+
+    /// The task side, taken out (to drive it in a [`VecEnv`]).
+    pub fn into_task(self) -> EnvTask {
+        self.task
+    }
+
+    /// The simulator state.
+    pub fn data(&self) -> &Data {
+        &self.physics.data()[0]
+    }
+
+    /// The simulator state, writable (call [`Env::sync`] after editing it).
+    pub fn data_mut(&mut self) -> &mut Data {
+        &mut self.physics.data_mut()[0]
+    }
+}
+
+/// Where body `b` was placed in `start` (its mocap or free-joint position).
+fn placed_pos(placements: &[Placement], start: &WorldStart, b: usize) -> Vec3 {
+    match placements.iter().find(|p| p.body == b).map(|p| p.at) {
+        Some(Place::Mocap(k)) => [start.mocap_pos[3 * k], start.mocap_pos[3 * k + 1], start.mocap_pos[3 * k + 2]],
+        Some(Place::Free(q, _)) => [start.qpos[q], start.qpos[q + 1], start.qpos[q + 2]],
+        None => [1.0, 0.0, 0.0],
     }
 }
 

@@ -11,7 +11,7 @@
 
 use std::fmt::Write;
 
-use crate::rng::Rng;
+use mxt_sim::rng::Rng;
 
 /// What the generator may produce.
 #[derive(Clone, Debug)]

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use mxt_compiler::catalogue::Catalogue;
-use mxt_sim::env::{Env, EnvConfig, VecEnv};
+use mxt_env::{Env, EnvConfig, VecEnv};
 use mxt_sim::rng::Rng;
 use rayon::prelude::*;
 

@@ -7,7 +7,7 @@ use mxt_compiler::scene::Scene;
 use mxt_compiler::Result;
 
 use super::{EnvConfig, VecEnv};
-use crate::rng::Rng;
+use mxt_sim::rng::Rng;
 
 /// One measurement.
 #[derive(Clone, Debug, PartialEq)]

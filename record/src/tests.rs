@@ -3,8 +3,8 @@ use std::path::PathBuf;
 use mxt_compiler::compose::compile_env;
 
 use super::*;
-use crate::env::{episode_seed, Env, EnvConfig};
-use crate::rng::Rng;
+use mxt_env::{episode_seed, Env, EnvConfig};
+use mxt_sim::rng::Rng;
 
 fn tmp_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("mxt-record-{tag}-{}", std::process::id()));

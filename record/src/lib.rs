@@ -23,7 +23,7 @@ pub use writer::{RecordOptions, Recorder};
 
 use mxt_compiler::Result;
 
-use crate::{Data, Model};
+use mxt_sim::{Data, Model};
 
 /// The pose of one body: MuJoCo's `xpos` and `xquat` (w, x, y, z).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -109,10 +109,10 @@ pub fn poses(m: &Model, d: &Data) -> Vec<Pose> {
         .collect()
 }
 
-/// Recording straight from a [`crate::env::Env`].
+/// Recording straight from a [`mxt_env::Env`].
 impl EnvInfo {
     /// The description of `env`, whose episodes start from seeds derived from `seed`.
-    pub fn of_env(env: &crate::env::Env, seed: u64) -> EnvInfo {
+    pub fn of_env(env: &mxt_env::Env, seed: u64) -> EnvInfo {
         let m = env.model();
         EnvInfo {
             name: env.name().to_string(),
@@ -130,20 +130,20 @@ impl EnvInfo {
     }
 }
 
-impl From<&crate::env::Step> for Outcome {
-    fn from(s: &crate::env::Step) -> Outcome {
+impl From<&mxt_env::Step> for Outcome {
+    fn from(s: &mxt_env::Step) -> Outcome {
         Outcome { reward: s.reward, success: s.success, terminated: s.terminated, truncated: s.truncated }
     }
 }
 
 /// The goals of `env` at its current state: the goal body's name and position, in slot order.
-pub fn env_goals(env: &crate::env::Env) -> Vec<Goal> {
+pub fn env_goals(env: &mxt_env::Env) -> Vec<Goal> {
     env.goal_specs().iter().zip(env.goals()).map(|(g, pos)| Goal { name: g.body.clone(), pos }).collect()
 }
 
 impl Recorder {
     /// [`Recorder::observe`] of `env`'s current observation and body poses.
-    pub fn observe_env(&mut self, index: usize, env: &crate::env::Env) -> Result<()> {
+    pub fn observe_env(&mut self, index: usize, env: &mxt_env::Env) -> Result<()> {
         self.observe(index, env.obs(), &poses(env.model(), env.data()))
     }
 }

@@ -5,7 +5,7 @@
 use mxt_compiler::compose::compile_env;
 use mxt_compiler::scene::Vec3;
 use mxt_compiler::task::Sampler;
-use mxt_sim::env::{Env, EnvConfig};
+use mxt_env::{Env, EnvConfig};
 
 fn env(name: &str) -> Env {
     Env::new(&compile_env(name).unwrap(), &EnvConfig::default()).unwrap()
@@ -243,8 +243,8 @@ fn divergence_is_reported_and_ends_the_episode() {
     e.data_mut().qvel[0] = 1e12;
     let s = e.step(&vec![0.0; e.action_dim()]).unwrap();
     let bad = s.instability.expect("reported");
-    assert_eq!(bad.env, "ant_reach_2");
-    assert!(["qpos", "qvel", "qacc"].contains(&bad.field));
+    assert_eq!(bad.model, "ant_reach_2");
+    assert!(["qpos", "qvel", "qacc"].contains(&bad.field.name()));
     assert!(bad.to_string().contains("ant_reach_2") && bad.to_string().contains("diverged"));
     assert!(s.truncated && !s.terminated && !s.success);
     assert!(e.step(&vec![0.0; e.action_dim()]).is_err(), "no silent stepping on");

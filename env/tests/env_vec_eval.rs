@@ -4,8 +4,9 @@
 
 use mxt_compiler::compose::compile_env;
 use mxt_compiler::scene::Scene;
-use mxt_sim::env::eval::{self, DivisionEval};
-use mxt_sim::env::{episode_seed, Env, EnvConfig, VecEnv};
+use mxt_env::eval::{self, DivisionEval};
+use mxt_env::{episode_seed, Env, EnvConfig, VecEnv};
+use mxt_sim::physics::Field;
 use mxt_sim::rng::Rng;
 
 const MIX: [&str; 6] = ["ant_reach_3", "claw_push_2", "centipede_touch_3", "worm_push_3", "ant_reach_handsup_3", "ant_reach2_handsup_3"];
@@ -106,9 +107,12 @@ fn batched_observations_are_padded_with_masks() {
     let mut v = v;
     let per_row: Vec<f64> = (0..MIX.len() * l).map(|k| (k % l) as f64 * 0.01).collect();
     v.step_rows(&per_row).unwrap();
+    let layout = v.physics().layout().clone();
+    let mut ctrl = vec![0.0; layout.len(Field::Ctrl)];
+    v.physics().read(Field::Ctrl, &mut ctrl).unwrap();
     for (i, e) in v.envs().iter().enumerate() {
         let want: Vec<f64> = e.action_rows().iter().map(|&r| r as f64 * 0.01).collect();
-        let got: Vec<f64> = e.data().ctrl.clone();
+        let got: Vec<f64> = ctrl[layout.range(Field::Ctrl, i)].to_vec();
         assert_eq!(got, want, "env {i}");
     }
     // Mixed widths are refused.

@@ -11,10 +11,10 @@
 
 use std::collections::BTreeMap;
 
-use crate::data::Data;
-use crate::model::Model;
-use crate::rng::Rng;
 use mxt_compiler::scene::JointType;
+use mxt_sim::rng::Rng;
+use mxt_sim::Data;
+use mxt_sim::Model;
 
 /// A model loaded in the reference simulator, with its own data.
 pub trait Reference {
@@ -72,14 +72,14 @@ pub struct RefEfc {
 /// dist, pos, frame) and `constraint` (rows count, efc_J, efc_pos, efc_R,
 /// efc_D, efc_aref); a count mismatch is an infinite error.
 pub fn compare_constraints(m: &Model, d: &mut Data, r: &mut dyn Reference, state: &State) -> Result<Vec<Row>, String> {
-    use crate::efc::ConstraintType;
+    use mxt_sim::efc::ConstraintType;
     state.send(r)?;
     r.call("mj_forward", 1)?;
     let theirs = r.contacts()?;
     let efc = r.efc()?;
     state.apply(d);
-    crate::fwd_position(m, d);
-    crate::fwd_velocity(m, d);
+    mxt_sim::fwd_position(m, d);
+    mxt_sim::fwd_velocity(m, d);
     let ours = d.contact.as_slice();
     let nv = m.nv;
     let mut rows = Vec::new();
@@ -414,7 +414,7 @@ pub fn compare_stages(m: &Model, d: &mut Data, r: &mut dyn Reference, state: &St
 
     state.apply(d);
 
-    crate::kinematics(m, d);
+    mxt_sim::kinematics(m, d);
     cmp!("kinematics", ["xpos", "xquat", "xmat", "xipos", "xanchor", "xaxis", "geom_xpos", "geom_xmat", "site_xpos", "site_xmat"]);
     // ximat is judged by the world inertia tensor (see `compare_model`).
     rows.push(Row {
@@ -426,60 +426,60 @@ pub fn compare_stages(m: &Model, d: &mut Data, r: &mut dyn Reference, state: &St
         set(d, name, get(name)?)?;
     }
 
-    crate::com_pos(m, d);
+    mxt_sim::com_pos(m, d);
     cmp!("com_pos", ["subtree_com", "cinert", "cdof"]);
     for name in ["subtree_com", "cinert", "cdof"] {
         set(d, name, get(name)?)?;
     }
 
-    crate::crb(m, d);
+    mxt_sim::crb(m, d);
     rows.push(Row { stage: "crb", field: "qM", max_rel_err: rel_err(&d.full_m(m), &full_m) });
     d.set_full_m(m, &full_m);
 
-    crate::factor_m(m, d);
+    mxt_sim::factor_m(m, d);
     // The factor is judged by what it is for: M^-1 qfrc_smooth = qacc_smooth.
     let mut x = get("qfrc_smooth")?.clone();
-    crate::solve_m(m, d, &mut x);
+    mxt_sim::solve_m(m, d, &mut x);
     rows.push(Row { stage: "factor_m", field: "qLD solve", max_rel_err: rel_err(&x, get("qacc_smooth")?) });
 
-    crate::transmission(m, d);
+    mxt_sim::transmission(m, d);
     cmp!("transmission", ["actuator_length"]);
     rows.push(Row { stage: "transmission", field: "actuator_moment", max_rel_err: rel_err(&d.moment_dense(m), &ref_moment_dense(m, &f)?) });
 
-    crate::forces::actuator_velocity(m, d);
+    mxt_sim::forces::actuator_velocity(m, d);
     cmp!("fwd_velocity", ["actuator_velocity"]);
-    crate::com_vel(m, d);
+    mxt_sim::com_vel(m, d);
     cmp!("com_vel", ["cvel", "cdof_dot"]);
     for name in ["cvel", "cdof_dot"] {
         set(d, name, get(name)?)?;
     }
 
-    crate::passive(m, d);
+    mxt_sim::passive(m, d);
     cmp!("passive", ["qfrc_spring", "qfrc_damper", "qfrc_passive"]);
 
-    crate::rne(m, d);
+    mxt_sim::rne(m, d);
     cmp!("rne", ["qfrc_bias"]);
 
     set(d, "actuator_length", get("actuator_length")?)?;
     set(d, "actuator_velocity", get("actuator_velocity")?)?;
-    crate::actuation(m, d);
+    mxt_sim::actuation(m, d);
     cmp!("actuation", ["actuator_force", "qfrc_actuator"]);
 
     for name in ["qfrc_passive", "qfrc_bias", "qfrc_actuator"] {
         set(d, name, get(name)?)?;
     }
-    crate::fwd_acceleration(m, d);
+    mxt_sim::fwd_acceleration(m, d);
     cmp!("fwd_acceleration", ["qfrc_smooth", "qacc_smooth"]);
     // The rows of this state (the stages above are run one by one).
-    crate::constraint::fwd_collision(m, d);
-    crate::constraint::make_constraint(m, d);
-    crate::constraint::reference_constraint(m, d);
-    crate::fwd_constraint(m, d);
+    mxt_sim::constraint::fwd_collision(m, d);
+    mxt_sim::constraint::make_constraint(m, d);
+    mxt_sim::constraint::reference_constraint(m, d);
+    mxt_sim::fwd_constraint(m, d);
     cmp!("fwd_constraint", ["qacc"]);
 
     // The whole pipeline from the state alone.
     state.apply(d);
-    crate::forward(m, d);
+    mxt_sim::forward(m, d);
     cmp!(
         "forward",
         [
@@ -514,7 +514,7 @@ fn inertia_tensors(frames: &[f64], inertia: &[f64]) -> Vec<f64> {
     for b in 0..n {
         let mut r = [0.0; 9];
         match per {
-            4 => crate::spatial::quat2mat(&frames[4 * b..4 * b + 4], &mut r),
+            4 => mxt_sim::spatial::quat2mat(&frames[4 * b..4 * b + 4], &mut r),
             9 => r.copy_from_slice(&frames[9 * b..9 * b + 9]),
             _ => return vec![f64::NAN; 9 * n],
         }
@@ -566,7 +566,7 @@ pub fn compare_trajectory(
         let n = every.min(steps - done);
         r.call("mj_step", n)?;
         for _ in 0..n {
-            crate::step(m, d);
+            mxt_sim::step(m, d);
         }
         done += n;
         let f = r.data(&["qpos", "qvel"])?;

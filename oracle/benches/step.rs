@@ -9,7 +9,7 @@
 //! Criterion also times `step` of the contact scenes (ant, centipede and claw
 //! with the scene's own flags: contacts and limits as compiled, so they are
 //! part of the step as soon as `mxt_sim::step` simulates them) and a
-//! [`Batch`] of 32 ant environments on 1 and 2 rayon threads.
+//! [`CpuPhysics`] batch of 32 ant environments on 1 and 2 rayon threads.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -18,8 +18,9 @@ use std::time::Instant;
 use criterion::{black_box, Criterion};
 use mxt_compiler::mjcf::write_mjcf;
 use mxt_compiler::scene::Scene;
+use mxt_sim::physics::Physics;
 use mxt_sim::rng::Rng;
-use mxt_sim::{Batch, Data, Model};
+use mxt_sim::{CpuPhysics, Data, Model};
 
 const ENV: &str = "ant_reach_4";
 const CALLS: usize = 20_000;
@@ -36,7 +37,7 @@ fn scene() -> Scene {
 fn start(m: &Model) -> Data {
     let mut d = Data::new(m);
     let mut rng = Rng::new(1);
-    let mut s = mxt_sim::parity::random_state(m, &mut rng);
+    let mut s = mxt_oracle::parity::random_state(m, &mut rng);
     s.scale_inputs(0.3, 1.0);
     s.qfrc_applied.fill(0.0);
     s.xfrc_applied.fill(0.0);
@@ -85,7 +86,7 @@ fn contact_benches(c: &mut Criterion) {
                 }
                 d.ctrl.copy_from_slice(&ctrl[k * m.nu..(k + 1) * m.nu]);
                 k += 1;
-                mxt_sim::batch::step_checked(black_box(&m), &mut d)
+                mxt_sim::step_checked(black_box(&m), &mut d)
             })
         });
     }
@@ -95,7 +96,7 @@ fn batch_benches(c: &mut Criterion, m: &Model) {
     const N: usize = 32;
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("rayon pool");
-        let mut b = Batch::new(m, N);
+        let mut b = CpuPhysics::new(std::sync::Arc::new(m.clone()), N);
         let d0 = start(m);
         for d in b.data_mut() {
             d.clone_from(&d0);
@@ -110,7 +111,7 @@ fn batch_benches(c: &mut Criterion, m: &Model) {
                         d.clone_from(&d0);
                     }
                 }
-                pool.install(|| b.step_n(10).len())
+                pool.install(|| b.step(10).len())
             })
         });
     }

@@ -5,7 +5,7 @@
 
 use mxt_compiler::catalogue::Catalogue;
 use mxt_compiler::compose;
-use mxt_sim::env::{bench, EnvConfig};
+use mxt_env::{bench, EnvConfig};
 
 const MIX: [&str; 8] = [
     "ant_reach_4",

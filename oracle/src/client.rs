@@ -1,11 +1,15 @@
-//! Client of the MuJoCo oracle (`tests/oracle/server.py`): one Python process
-//! per [`Oracle`], speaking JSON lines over its stdin/stdout.
+//! The one client of the MuJoCo oracle (`oracle/python/server.py`, embedded
+//! as [`crate::SERVER_PY`]): one Python process per [`Oracle`], speaking JSON
+//! lines over its stdin/stdout. Used by `mxt parity` and by the tests.
 //!
-//! The interpreter is `$MXT_ORACLE_PYTHON`, else the repository's
-//! `.venv/bin/python` (both made by `scripts/test`). A missing interpreter
-//! or a MuJoCo other than [`MUJOCO_VERSION`] fails the test: parity tests are
-//! never skipped. Typed helpers panic with the oracle's message on an error
-//! response; [`Oracle::request`] returns it instead.
+//! Two levels: [`Oracle::spawn`], [`Oracle::request`] and [`Loaded`] (the
+//! [`Reference`] of the parity harness) return errors; the typed helpers
+//! ([`Oracle::start`], [`Oracle::load_xml`], [`Oracle::data_fields`], ...)
+//! are for tests and panic with the oracle's message, so a failing parity
+//! test says what MuJoCo said. The interpreter is `$MXT_ORACLE_PYTHON`, else
+//! `.venv/bin/python` (made by `scripts/test`); a missing interpreter or a
+//! MuJoCo other than [`MUJOCO_VERSION`] is an error, and fails a test: parity
+//! tests are never skipped.
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, BufWriter, Write};
@@ -13,6 +17,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
 use serde_json::{json, Value};
+
+use crate::parity::{RefContact, RefEfc, Reference};
 
 /// The pinned MuJoCo (`requirements-oracle.txt`) the oracle must run.
 pub const MUJOCO_VERSION: &str = "4.0.1";
@@ -133,80 +139,98 @@ pub struct Oracle {
     next_id: u64,
 }
 
-/// The repository root (the root package's manifest directory).
+/// The repository root (the parent of this crate's folder).
 pub fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    here.parent().unwrap_or(here).to_path_buf()
 }
 
-/// The oracle Python: `$MXT_ORACLE_PYTHON`, else `.venv/bin/python`. Panics
-/// (failing the test) when it does not exist, saying to run `scripts/test`.
-pub fn oracle_python() -> PathBuf {
+/// The oracle Python: `$MXT_ORACLE_PYTHON`, else `.venv/bin/python` of the
+/// working directory, else of the repository; an error saying to run
+/// `scripts/test` when none exists.
+pub fn find_python() -> Result<PathBuf, String> {
     let python = match std::env::var_os("MXT_ORACLE_PYTHON") {
         Some(p) if !p.is_empty() => PathBuf::from(p),
-        _ => repo_root().join(".venv/bin/python"),
+        _ => [PathBuf::from(".venv/bin/python"), repo_root().join(".venv/bin/python")]
+            .into_iter()
+            .find(|p| p.exists())
+            .unwrap_or_else(|| PathBuf::from(".venv/bin/python")),
     };
     if !python.exists() {
-        panic!(
+        return Err(format!(
             "MuJoCo oracle: no Python at {} (MXT_ORACLE_PYTHON {}). Run `scripts/test`, which builds .venv \
              from requirements-oracle.txt and sets MXT_ORACLE_PYTHON.",
             python.display(),
             if std::env::var_os("MXT_ORACLE_PYTHON").is_some() { "is set" } else { "is unset, .venv missing" }
-        );
+        ));
     }
-    python
+    Ok(python)
+}
+
+/// [`find_python`] for tests: panics (failing the test) with its message.
+pub fn oracle_python() -> PathBuf {
+    find_python().unwrap_or_else(|e| panic!("{e}"))
 }
 
 impl Oracle {
-    /// Starts `server.py` under the oracle Python and checks its MuJoCo version.
-    /// Panics (failing the test) when the interpreter is missing: run `scripts/test`.
-    pub fn start() -> Oracle {
-        let python = oracle_python();
-        let server = repo_root().join("tests/oracle/server.py");
+    /// Starts the server under `python` and checks its MuJoCo version.
+    pub fn spawn(python: &Path) -> Result<Oracle, String> {
         // MuJoCo writes MUJOCO_LOG.TXT into the working directory on warnings;
         // keep it out of the repository.
-        let mut child = Command::new(&python)
+        let mut child = Command::new(python)
             .arg("-u")
-            .arg(&server)
+            .arg("-c")
+            .arg(crate::SERVER_PY)
             .current_dir(std::env::temp_dir())
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
-            .unwrap_or_else(|e| panic!("MuJoCo oracle: cannot start {} {}: {e}", python.display(), server.display()));
-        let stdin = BufWriter::new(child.stdin.take().expect("piped stdin"));
-        let stdout = BufReader::new(child.stdout.take().expect("piped stdout"));
-        let mut oracle = Oracle { child, stdin: Some(stdin), stdout, next_id: 0 };
-        let version = oracle.version();
-        assert_eq!(
-            version,
-            MUJOCO_VERSION,
-            "MuJoCo oracle at {} runs mujoco {version}, tests need {MUJOCO_VERSION}: run `scripts/test` to rebuild .venv",
-            python.display()
-        );
-        oracle
+            .map_err(|e| format!("MuJoCo oracle: cannot start {}: {e}", python.display()))?;
+        let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
+            return Err("MuJoCo oracle: no pipes to the server process".into());
+        };
+        let mut oracle = Oracle { child, stdin: Some(BufWriter::new(stdin)), stdout: BufReader::new(stdout), next_id: 0 };
+        let v = oracle.request(json!({"cmd": "version"}))?;
+        let version = v["version"].as_str().unwrap_or("?");
+        if version != MUJOCO_VERSION {
+            return Err(format!(
+                "MuJoCo oracle at {} runs mujoco {version}, mxt needs {MUJOCO_VERSION}: run `scripts/test` to rebuild .venv",
+                python.display()
+            ));
+        }
+        Ok(oracle)
+    }
+
+    /// [`Oracle::spawn`] under [`oracle_python`], for tests: panics (failing
+    /// the test) when the interpreter is missing or runs another MuJoCo.
+    pub fn start() -> Oracle {
+        Oracle::spawn(&oracle_python()).unwrap_or_else(|e| panic!("{e}"))
     }
 
     /// Sends one request (an object with "cmd") and returns the response
-    /// object, or the oracle's error message.
+    /// object, or the oracle's error message (also when the process failed).
     pub fn request(&mut self, mut req: Value) -> Result<Value, String> {
         let id = self.next_id;
         self.next_id += 1;
         let cmd = req.get("cmd").and_then(Value::as_str).unwrap_or("?").to_string();
-        req.as_object_mut().expect("oracle request must be a JSON object").insert("id".into(), json!(id));
-        let line = serde_json::to_string(&req).expect("request serializes");
-        let stdin = self.stdin.as_mut().expect("oracle stdin open");
+        req.as_object_mut().ok_or("MuJoCo oracle: a request must be a JSON object")?.insert("id".into(), json!(id));
+        let line = req.to_string();
+        let stdin = self.stdin.as_mut().ok_or("MuJoCo oracle: stdin closed")?;
         if let Err(e) = stdin.write_all(line.as_bytes()).and_then(|_| stdin.write_all(b"\n")).and_then(|_| stdin.flush()) {
-            panic!("MuJoCo oracle: writing request '{cmd}' failed ({e}); process status: {:?}", self.child.try_wait());
+            return Err(format!("MuJoCo oracle: writing request '{cmd}' failed ({e}); process status: {:?}", self.child.try_wait()));
         }
         let mut resp = String::new();
         match self.stdout.read_line(&mut resp) {
-            Ok(0) => panic!("MuJoCo oracle: process ended while serving '{cmd}'; status: {:?}", self.child.try_wait()),
+            Ok(0) => return Err(format!("MuJoCo oracle: process ended while serving '{cmd}'; status: {:?}", self.child.try_wait())),
             Ok(_) => {}
-            Err(e) => panic!("MuJoCo oracle: reading response to '{cmd}' failed: {e}"),
+            Err(e) => return Err(format!("MuJoCo oracle: reading response to '{cmd}' failed: {e}")),
         }
         let value: Value =
-            serde_json::from_str(&resp).unwrap_or_else(|e| panic!("MuJoCo oracle: response to '{cmd}' is not JSON ({e}): {resp}"));
-        assert_eq!(value.get("request_id"), Some(&json!(id)), "MuJoCo oracle: response out of order: {resp}");
+            serde_json::from_str(&resp).map_err(|e| format!("MuJoCo oracle: response to '{cmd}' is not JSON ({e}): {resp}"))?;
+        if value.get("request_id") != Some(&json!(id)) {
+            return Err(format!("MuJoCo oracle: response out of order: {resp}"));
+        }
         if value.get("ok") == Some(&Value::Bool(true)) {
             Ok(value)
         } else {
@@ -440,20 +464,24 @@ fn fields_from(v: &Value) -> Fields {
 }
 
 fn model_from(v: &Value) -> Model {
+    try_model_from(v).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn try_model_from(v: &Value) -> Result<Model, String> {
     let s = &v["sizes"];
-    let size = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("oracle load response lacks size {k}: {s}")) as usize;
-    Model {
-        handle: v["handle"].as_u64().expect("handle"),
-        nq: size("nq"),
-        nv: size("nv"),
-        nu: size("nu"),
-        na: size("na"),
-        nbody: size("nbody"),
-        ngeom: size("ngeom"),
-        njnt: size("njnt"),
-        nsite: size("nsite"),
-        nmocap: size("nmocap"),
-    }
+    let size = |k: &str| s[k].as_u64().map(|n| n as usize).ok_or_else(|| format!("MuJoCo oracle: load response lacks size {k}: {s}"));
+    Ok(Model {
+        handle: v["handle"].as_u64().ok_or("MuJoCo oracle: load response lacks a handle")?,
+        nq: size("nq")?,
+        nv: size("nv")?,
+        nu: size("nu")?,
+        na: size("na")?,
+        nbody: size("nbody")?,
+        ngeom: size("ngeom")?,
+        njnt: size("njnt")?,
+        nsite: size("nsite")?,
+        nmocap: size("nmocap")?,
+    })
 }
 
 fn contact_from(c: &Value) -> Contact {
@@ -476,5 +504,125 @@ fn contact_from(c: &Value) -> Contact {
         efc_address: int("efc_address"),
         exclude: int("exclude"),
         force: floats(&c["force"]),
+    }
+}
+
+/// A model loaded in an [`Oracle`], as the parity harness's [`Reference`]:
+/// every call returns the oracle's error instead of panicking (`mxt parity`
+/// and the tests use it alike).
+pub struct Loaded<'a> {
+    oracle: &'a mut Oracle,
+    model: Model,
+}
+
+impl<'a> Loaded<'a> {
+    /// The reference of `model`, loaded in `oracle`.
+    pub fn new(oracle: &'a mut Oracle, model: Model) -> Loaded<'a> {
+        Loaded { oracle, model }
+    }
+
+    /// Loads the MJCF file at `path` (MuJoCo's own reader, includes and assets relative to it).
+    pub fn load_path(oracle: &'a mut Oracle, path: &Path) -> Result<Loaded<'a>, String> {
+        let path = std::path::absolute(path).map_err(|e| format!("MuJoCo oracle: bad path {}: {e}", path.display()))?;
+        let v = oracle.request(json!({"cmd": "load", "path": path.to_string_lossy()}))?;
+        let model = try_model_from(&v)?;
+        Ok(Loaded { oracle, model })
+    }
+
+    /// The loaded model's handle and sizes.
+    pub fn model_info(&self) -> Model {
+        self.model
+    }
+
+    /// A request about this model (the handle is added).
+    pub fn request(&mut self, mut req: Value) -> Result<Value, String> {
+        if let Some(o) = req.as_object_mut() {
+            o.insert("handle".into(), json!(self.model.handle));
+        }
+        self.oracle.request(req)
+    }
+
+    /// Frees the model in the oracle.
+    pub fn free(mut self) -> Result<(), String> {
+        self.request(json!({"cmd": "free"})).map(|_| ())
+    }
+
+    fn arrays(&mut self, cmd: &str, names: &[&str]) -> Result<BTreeMap<String, Vec<f64>>, String> {
+        let v = self.request(json!({"cmd": cmd, "fields": names}))?;
+        let obj = v["fields"].as_object().ok_or_else(|| format!("MuJoCo oracle: '{cmd}' answer without fields"))?;
+        obj.iter().map(|(k, f)| Ok((k.clone(), lenient_numbers(&f["data"])))).collect()
+    }
+}
+
+/// Numbers of a JSON array, non-numbers as NaN (so a comparison fails on them).
+fn lenient_numbers(v: &Value) -> Vec<f64> {
+    let one = |x: &Value| match x {
+        Value::Number(n) => n.as_f64().unwrap_or(f64::NAN),
+        Value::String(s) if s == "Infinity" => f64::INFINITY,
+        Value::String(s) if s == "-Infinity" => f64::NEG_INFINITY,
+        _ => f64::NAN,
+    };
+    v.as_array().map(|a| a.iter().map(one).collect()).unwrap_or_default()
+}
+
+impl Reference for Loaded<'_> {
+    fn set_state(&mut self, qpos: &[f64], qvel: &[f64], ctrl: &[f64]) -> Result<(), String> {
+        let mut f = serde_json::Map::new();
+        for (k, v) in [("qpos", qpos), ("qvel", qvel), ("ctrl", ctrl)] {
+            if !v.is_empty() {
+                f.insert(k.into(), numbers(v));
+            }
+        }
+        self.request(json!({"cmd": "set", "fields": f})).map(|_| ())
+    }
+    fn set_applied(&mut self, qfrc_applied: &[f64], xfrc_applied: &[f64]) -> Result<(), String> {
+        let f = json!({"qfrc_applied": numbers(qfrc_applied), "xfrc_applied": numbers(xfrc_applied)});
+        self.request(json!({"cmd": "set", "fields": f})).map(|_| ())
+    }
+    fn call(&mut self, function: &str, n: usize) -> Result<(), String> {
+        self.request(json!({"cmd": "call", "fn": function, "n": n})).map(|_| ())
+    }
+    fn data(&mut self, names: &[&str]) -> Result<BTreeMap<String, Vec<f64>>, String> {
+        self.arrays("data", names)
+    }
+    fn full_m(&mut self) -> Result<Vec<f64>, String> {
+        let v = self.request(json!({"cmd": "full_m"}))?;
+        Ok(lenient_numbers(&v["data"]))
+    }
+    fn model(&mut self, names: &[&str]) -> Result<BTreeMap<String, Vec<f64>>, String> {
+        self.arrays("model", names)
+    }
+    fn contacts(&mut self) -> Result<Vec<RefContact>, String> {
+        let v = self.request(json!({"cmd": "contacts"}))?;
+        let list = v["contacts"].as_array().ok_or("MuJoCo oracle: contacts answer without a list")?;
+        let mut out = Vec::with_capacity(list.len());
+        for c in list {
+            let (pos, frame) = (lenient_numbers(&c["pos"]), lenient_numbers(&c["frame"]));
+            if pos.len() != 3 || frame.len() != 9 {
+                return Err(format!("MuJoCo oracle: malformed contact {c}"));
+            }
+            let geom = |k: &str| c[k].as_u64().map(|g| g as usize).ok_or(format!("MuJoCo oracle: contact without {k}"));
+            out.push(RefContact {
+                geom: [geom("geom1")?, geom("geom2")?],
+                dist: c["dist"].as_f64().unwrap_or(f64::NAN),
+                pos: [pos[0], pos[1], pos[2]],
+                frame: std::array::from_fn(|i| frame[i]),
+                efc_address: c["efc_address"].as_i64().and_then(|a| usize::try_from(a).ok()),
+            });
+        }
+        Ok(out)
+    }
+    fn efc(&mut self) -> Result<RefEfc, String> {
+        let v = self.request(json!({"cmd": "efc"}))?;
+        let row = |k: &str| lenient_numbers(&v["fields"][k]);
+        Ok(RefEfc {
+            efc_type: row("efc_type").iter().map(|&x| x as i32).collect(),
+            efc_id: row("efc_id").iter().map(|&x| x as usize).collect(),
+            efc_J: lenient_numbers(&v["efc_J"]["data"]),
+            efc_pos: row("efc_pos"),
+            efc_R: row("efc_R"),
+            efc_D: row("efc_D"),
+            efc_aref: row("efc_aref"),
+        })
     }
 }
