@@ -279,18 +279,71 @@ pub struct Candidate {
     pub pair: Option<usize>,
 }
 
-/// The static part of collision detection: geoms, explicit pairs and the
-/// candidate pairs fixed at build time. Geom contact attributes and pair
-/// parameters are plain data and may be edited between steps.
+/// Read access to what the per-step collision needs about geoms and
+/// explicit pairs. [`crate::Model`] implements it on its MuJoCo-named
+/// `geom_*` and `pair_*` arrays (so edits to them take effect at the next
+/// step); [`CollisionModel`] on its plain-data geoms, for tests and tools.
+/// Both run the same code ([`CollisionTable::collide`]).
+pub trait CollisionGeoms {
+    /// Number of geoms.
+    fn ngeom(&self) -> usize;
+    /// Type and size of geom `g`.
+    fn shape(&self, g: usize) -> GeomShape;
+    /// Bounding-sphere radius of geom `g` (`geom_rbound`).
+    fn rbound(&self, g: usize) -> f64;
+    /// Body of geom `g` (`geom_bodyid`).
+    fn body(&self, g: usize) -> usize;
+    /// Contact attributes of geom `g`.
+    fn contact(&self, g: usize) -> GeomContact;
+    /// Parameters of explicit pair `p`.
+    fn pair_params(&self, p: usize) -> PairParams;
+}
+
+/// The structural part of collision detection, derived once from the
+/// geoms, bodies, excludes and explicit pairs: the candidate pairs that
+/// pass MuJoCo's static filters, the most contacts they can produce and the
+/// pairs left out for want of a collider. It holds no geom attributes: the
+/// per-step pass reads those from a [`CollisionGeoms`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CollisionTable {
+    candidates: Vec<Candidate>,
+    max_contacts: usize,
+    unsupported: Vec<[usize; 2]>,
+}
+
+/// The static part of collision detection on plain data: geoms, explicit
+/// pairs and the candidate pairs fixed at build time. Geom contact
+/// attributes and pair parameters may be edited between steps. (A
+/// [`crate::Model`] does not use this type: it keeps its geoms in its own
+/// arrays and only a [`CollisionTable`].)
 #[derive(Clone, Debug)]
 pub struct CollisionModel {
     pub geoms: Vec<CollisionGeom>,
     pub pairs: Vec<ExplicitPair>,
     /// Per body: the root of its weld group (`body_weldid`).
     pub body_weldid: Vec<usize>,
-    candidates: Vec<Candidate>,
-    max_contacts: usize,
-    unsupported: Vec<[usize; 2]>,
+    table: CollisionTable,
+}
+
+impl CollisionGeoms for CollisionModel {
+    fn ngeom(&self) -> usize {
+        self.geoms.len()
+    }
+    fn shape(&self, g: usize) -> GeomShape {
+        self.geoms[g].shape
+    }
+    fn rbound(&self, g: usize) -> f64 {
+        self.geoms[g].shape.rbound()
+    }
+    fn body(&self, g: usize) -> usize {
+        self.geoms[g].body
+    }
+    fn contact(&self, g: usize) -> GeomContact {
+        self.geoms[g].contact
+    }
+    fn pair_params(&self, p: usize) -> PairParams {
+        self.pairs[p].params
+    }
 }
 
 /// Most contacts MuJoCo's collider for this type pair can produce.
@@ -305,11 +358,240 @@ pub fn max_pair_contacts(a: GeomType, b: GeomType) -> usize {
     }
 }
 
-fn ordered(geoms: &[CollisionGeom], a: usize, b: usize) -> [usize; 2] {
-    if type_rank(geoms[a].shape.kind) <= type_rank(geoms[b].shape.kind) {
+fn ordered(kind: &dyn Fn(usize) -> GeomType, a: usize, b: usize) -> [usize; 2] {
+    if type_rank(kind(a)) <= type_rank(kind(b)) {
         [a, b]
     } else {
         [b, a]
+    }
+}
+
+/// Most candidate pairs a model may have (8 Mi, 256 MiB of table): mxt has
+/// no broadphase structure yet and tests every candidate every step, so a
+/// model past this is refused when built rather than allocating without
+/// bound (3000 free boxes on a plane have 4.5 M).
+pub const MAX_CANDIDATES: usize = 8 << 20;
+
+/// The bodies as the structural filters see them.
+#[derive(Clone, Copy, Debug)]
+pub struct TableBodies<'a> {
+    /// `body_parentid` (the world, body 0, is its own parent).
+    pub parentid: &'a [usize],
+    /// `body_weldid`: the root of each body's weld group.
+    pub weldid: &'a [usize],
+    /// Per body: whether its weld group moves (its root has joints).
+    pub movable: &'a [bool],
+}
+
+impl CollisionTable {
+    /// Builds the candidate list from the geoms of `geoms`, the bodies, the
+    /// excluded body pairs and the explicit geom pairs (whose parameters
+    /// `geoms` gives by index). `filterparent` is the option flag (fixed
+    /// here, as the candidate structure is). With `refuse_convex`, a dynamic
+    /// candidate that needs MuJoCo's general convex collider is an error
+    /// naming the geoms (skipping it would change the physics); otherwise it
+    /// is left out and listed in [`CollisionTable::unsupported`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        geoms: &dyn CollisionGeoms,
+        bodies: TableBodies,
+        excludes: &[[usize; 2]],
+        pairs: &[[usize; 2]],
+        filterparent: bool,
+        refuse_convex: bool,
+        geom_name: &dyn Fn(usize) -> String,
+    ) -> Result<Self> {
+        let nbody = bodies.parentid.len();
+        let ngeom = geoms.ngeom();
+        let weld = bodies.weldid;
+        let movable = |b: usize| bodies.movable[b];
+        let kind = |g: usize| geoms.shape(g).kind;
+        for g in 0..ngeom {
+            let body = geoms.body(g);
+            if body >= nbody {
+                return Err(Error::invalid(format!("collision model: geom {}", geom_name(g)), format!("body {body} out of range")));
+            }
+            if kind(g) == GeomType::Plane && movable(body) {
+                return Err(Error::invalid(format!("collision model: geom {}", geom_name(g)), "a plane must be in a static body"));
+            }
+        }
+        for e in excludes {
+            if e[0] >= nbody || e[1] >= nbody {
+                return Err(Error::invalid("collision model: exclude", format!("body pair {e:?} out of range")));
+            }
+        }
+        let mut explicit = Vec::with_capacity(pairs.len());
+        for (p, pair) in pairs.iter().enumerate() {
+            let [a, b] = *pair;
+            if a >= ngeom || b >= ngeom || a == b {
+                return Err(Error::invalid(format!("collision model: pair #{p}"), format!("bad geom pair {pair:?}")));
+            }
+            let (ka, kb) = (kind(a), kind(b));
+            match collider(ka, kb) {
+                Collider::Analytic => {}
+                Collider::None => {
+                    return Err(Error::invalid(
+                        format!("collision model: pair {} - {}", geom_name(a), geom_name(b)),
+                        "MuJoCo has no collider for two planes",
+                    ))
+                }
+                Collider::Convex => return Err(unsupported(geom_name(a), geom_name(b), ka, kb)),
+            }
+            explicit.push((a.min(b), a.max(b)));
+        }
+
+        let weldparent = |b: usize| weld[bodies.parentid[weld[b]]];
+        let excluded = |b1: usize, b2: usize| excludes.iter().any(|e| (e[0] == b1 && e[1] == b2) || (e[0] == b2 && e[1] == b1));
+        let mut candidates = Vec::new();
+        let mut skipped = Vec::new();
+        for (p, pair) in pairs.iter().enumerate() {
+            let (a, b) = (pair[0].min(pair[1]), pair[0].max(pair[1]));
+            candidates.push(Candidate { geom: ordered(&kind, a, b), pair: Some(p) });
+        }
+        let attrs: Vec<GeomContact> = (0..ngeom).map(|g| geoms.contact(g)).collect();
+        for a in 0..ngeom {
+            for b in a + 1..ngeom {
+                if explicit.contains(&(a, b)) {
+                    continue;
+                }
+                let (b1, b2) = (geoms.body(a), geoms.body(b));
+                let (w1, w2) = (weld[b1], weld[b2]);
+                if w1 == w2 || excluded(b1, b2) || (!movable(b1) && !movable(b2)) {
+                    continue;
+                }
+                if filterparent && ((w1 != 0 && weldparent(b2) == w1) || (w2 != 0 && weldparent(b1) == w2)) {
+                    continue;
+                }
+                let (ga, gb) = (&attrs[a], &attrs[b]);
+                if ga.contype & gb.conaffinity == 0 && gb.contype & ga.conaffinity == 0 {
+                    continue;
+                }
+                let (ka, kb) = (kind(a), kind(b));
+                if candidates.len() >= MAX_CANDIDATES {
+                    return Err(Error::invalid(
+                        "collision model",
+                        format!(
+                            "more than {MAX_CANDIDATES} candidate geom pairs (collision::MAX_CANDIDATES; {ngeom} geoms): mxt-sim \
+                             tests every candidate pair every step and has no broadphase yet; filter pairs with \
+                             contype/conaffinity or <exclude>"
+                        ),
+                    ));
+                }
+                match collider(ka, kb) {
+                    Collider::Analytic => candidates.push(Candidate { geom: ordered(&kind, a, b), pair: None }),
+                    Collider::None => {}
+                    Collider::Convex if refuse_convex => return Err(unsupported(geom_name(a), geom_name(b), ka, kb)),
+                    Collider::Convex => skipped.push(ordered(&kind, a, b)),
+                }
+            }
+        }
+        let max_contacts = candidates.iter().map(|c| max_pair_contacts(kind(c.geom[0]), kind(c.geom[1]))).sum();
+        Ok(Self { candidates, max_contacts, unsupported: skipped })
+    }
+
+    /// The candidate pairs, explicit pairs first, then the others in geom order.
+    pub fn candidates(&self) -> &[Candidate] {
+        &self.candidates
+    }
+
+    /// An upper bound on the contacts one step can produce; a [`Contacts`]
+    /// of this capacity never overflows.
+    pub fn max_contacts(&self) -> usize {
+        self.max_contacts
+    }
+
+    /// Geom pairs left out because they need the general convex collider
+    /// (only when built without `refuse_convex`).
+    pub fn unsupported(&self) -> &[[usize; 2]] {
+        &self.unsupported
+    }
+
+    /// The parameters of candidate `cand` as the step uses them: the
+    /// explicit pair's, else the two geoms' attributes mixed as MuJoCo does
+    /// (before the `override` option).
+    pub fn params(geoms: &dyn CollisionGeoms, cand: &Candidate) -> PairParams {
+        match cand.pair {
+            Some(p) => geoms.pair_params(p),
+            None => mix(&geoms.contact(cand.geom[0]), &geoms.contact(cand.geom[1])),
+        }
+    }
+
+    /// One collision pass over the candidates: fills `out` with the contacts
+    /// of every candidate pair at the given global geom poses (`geom_xpos`:
+    /// 3 per geom, `geom_xmat`: 9 per geom, row-major), reading shapes,
+    /// bounding radii, attributes and pair parameters from `geoms`. Returns
+    /// the contact count, or an overflow error (the buffer then holds the
+    /// first `capacity` contacts and [`Contacts::dropped`] tells how many
+    /// did not fit).
+    pub fn collide<G: CollisionGeoms + ?Sized>(
+        &self,
+        geoms: &G,
+        geom_xpos: &[f64],
+        geom_xmat: &[f64],
+        opt: &CollisionOptions,
+        out: &mut Contacts,
+    ) -> std::result::Result<usize, CollisionError> {
+        out.clear();
+        let n = geoms.ngeom();
+        if geom_xpos.len() != 3 * n {
+            return Err(CollisionError::PoseLength { what: "geom_xpos", expected: 3 * n, got: geom_xpos.len() });
+        }
+        if geom_xmat.len() != 9 * n {
+            return Err(CollisionError::PoseLength { what: "geom_xmat", expected: 9 * n, got: geom_xmat.len() });
+        }
+        if !opt.contact {
+            return Ok(0);
+        }
+        let pose = |g: usize| {
+            let mut p = GeomPose { pos: [0.0; 3], mat: [0.0; 9] };
+            p.pos.copy_from_slice(&geom_xpos[3 * g..3 * g + 3]);
+            p.mat.copy_from_slice(&geom_xmat[9 * g..9 * g + 9]);
+            p
+        };
+        let mut pre = PreContacts::new();
+        for cand in &self.candidates {
+            let [a, b] = cand.geom;
+            let mut params = match cand.pair {
+                Some(p) => geoms.pair_params(p),
+                None => mix(&geoms.contact(a), &geoms.contact(b)),
+            };
+            if let Some(o) = &opt.override_ {
+                params.margin = o.margin;
+                params.friction = o.friction;
+                params.solref = o.solref;
+                params.solreffriction = o.solref;
+                params.solimp = o.solimp;
+            }
+            let detect = params.margin + params.gap;
+            let (sa, sb) = (geoms.shape(a), geoms.shape(b));
+            let (pa, pb) = (pose(a), pose(b));
+            if !bounding_overlap(sa.kind, geoms.rbound(a), &pa, geoms.rbound(b), &pb, detect) {
+                continue;
+            }
+            pre.clear();
+            narrow::collide(&sa, &pa, &sb, &pb, detect, &mut pre);
+            for c in pre.as_slice() {
+                out.push(Contact {
+                    dist: c.dist,
+                    pos: c.pos,
+                    frame: make_frame(c.normal, c.tangent),
+                    includemargin: params.margin,
+                    friction: params.friction,
+                    solref: params.solref,
+                    solreffriction: params.solreffriction,
+                    solimp: params.solimp,
+                    mu: 0.0,
+                    dim: params.condim,
+                    geom: [a, b],
+                    exclude: if c.dist > params.margin { 1 } else { 0 },
+                    efc_address: usize::MAX,
+                });
+            }
+        }
+        if out.dropped > 0 {
+            return Err(CollisionError::Overflow { found: out.list.len() + out.dropped, capacity: out.capacity });
+        }
+        Ok(out.len())
     }
 }
 
@@ -350,7 +632,7 @@ impl CollisionModel {
 
     /// Geom pairs left out by [`CollisionModel::new_skipping_unsupported`].
     pub fn unsupported(&self) -> &[[usize; 2]] {
-        &self.unsupported
+        self.table.unsupported()
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -378,76 +660,14 @@ impl CollisionModel {
         for i in 1..nbody {
             weld[i] = if bodies[i].has_joints || bodies[i].mocap { i } else { weld[bodies[i].parent] };
         }
-        let movable = |b: usize| bodies[weld[b]].has_joints;
-        for (g, geom) in geoms.iter().enumerate() {
-            if geom.body >= nbody {
-                return Err(Error::invalid(format!("collision model: geom {}", geom_name(g)), format!("body {} out of range", geom.body)));
-            }
-            if geom.shape.kind == GeomType::Plane && movable(geom.body) {
-                return Err(Error::invalid(format!("collision model: geom {}", geom_name(g)), "a plane must be in a static body"));
-            }
-        }
-        for e in excludes {
-            if e[0] >= nbody || e[1] >= nbody {
-                return Err(Error::invalid("collision model: exclude", format!("body pair {e:?} out of range")));
-            }
-        }
-        let mut explicit = Vec::with_capacity(pairs.len());
-        for (p, pair) in pairs.iter().enumerate() {
-            let [a, b] = pair.geom;
-            if a >= geoms.len() || b >= geoms.len() || a == b {
-                return Err(Error::invalid(format!("collision model: pair #{p}"), format!("bad geom pair {:?}", pair.geom)));
-            }
-            let (ka, kb) = (geoms[a].shape.kind, geoms[b].shape.kind);
-            match collider(ka, kb) {
-                Collider::Analytic => {}
-                Collider::None => {
-                    return Err(Error::invalid(
-                        format!("collision model: pair {} - {}", geom_name(a), geom_name(b)),
-                        "MuJoCo has no collider for two planes",
-                    ))
-                }
-                Collider::Convex => return Err(unsupported(geom_name(a), geom_name(b), ka, kb)),
-            }
-            explicit.push((a.min(b), a.max(b)));
-        }
-
-        let weldparent = |b: usize| weld[bodies[weld[b]].parent];
-        let excluded = |b1: usize, b2: usize| excludes.iter().any(|e| (e[0] == b1 && e[1] == b2) || (e[0] == b2 && e[1] == b1));
-        let mut candidates = Vec::new();
-        let mut skipped = Vec::new();
-        for (p, pair) in pairs.iter().enumerate() {
-            let (a, b) = (pair.geom[0].min(pair.geom[1]), pair.geom[0].max(pair.geom[1]));
-            candidates.push(Candidate { geom: ordered(&geoms, a, b), pair: Some(p) });
-        }
-        for a in 0..geoms.len() {
-            for b in a + 1..geoms.len() {
-                if explicit.contains(&(a, b)) {
-                    continue;
-                }
-                let (b1, b2) = (geoms[a].body, geoms[b].body);
-                let (w1, w2) = (weld[b1], weld[b2]);
-                if w1 == w2 || excluded(b1, b2) || (!movable(b1) && !movable(b2)) {
-                    continue;
-                }
-                if filterparent && ((w1 != 0 && weldparent(b2) == w1) || (w2 != 0 && weldparent(b1) == w2)) {
-                    continue;
-                }
-                let (ga, gb) = (&geoms[a].contact, &geoms[b].contact);
-                if ga.contype & gb.conaffinity == 0 && gb.contype & ga.conaffinity == 0 {
-                    continue;
-                }
-                let (ka, kb) = (geoms[a].shape.kind, geoms[b].shape.kind);
-                match collider(ka, kb) {
-                    Collider::Analytic => candidates.push(Candidate { geom: ordered(&geoms, a, b), pair: None }),
-                    Collider::None => {}
-                    Collider::Convex if refuse_convex => return Err(unsupported(geom_name(a), geom_name(b), ka, kb)),
-                    Collider::Convex => skipped.push(ordered(&geoms, a, b)),
-                }
-            }
-        }
-        let max_contacts = candidates.iter().map(|c| max_pair_contacts(geoms[c.geom[0]].shape.kind, geoms[c.geom[1]].shape.kind)).sum();
-        Ok(Self { geoms, pairs, body_weldid: weld, candidates, max_contacts, unsupported: skipped })
+        let parentid: Vec<usize> = bodies.iter().map(|b| b.parent).collect();
+        let movable: Vec<bool> = (0..nbody).map(|b| bodies[weld[b]].has_joints).collect();
+        let pair_geoms: Vec<[usize; 2]> = pairs.iter().map(|p| p.geom).collect();
+        let mut out = Self { geoms, pairs, body_weldid: Vec::new(), table: CollisionTable::default() };
+        let tb = TableBodies { parentid: &parentid, weldid: &weld, movable: &movable };
+        out.table = CollisionTable::build(&out, tb, excludes, &pair_geoms, filterparent, refuse_convex, geom_name)?;
+        out.body_weldid = weld;
+        Ok(out)
     }
 
     /// The collision model of a scene: geoms with their compiled sizes
@@ -464,7 +684,6 @@ impl CollisionModel {
         let bodies: Vec<CollisionBody> =
             scene.bodies.iter().map(|b| CollisionBody { parent: b.parent, has_joints: !b.joints.is_empty(), mocap: b.mocap }).collect();
         let mut geoms = Vec::new();
-        let mut names = Vec::new();
         for (i, body) in scene.bodies.iter().enumerate() {
             for (k, g) in body.geoms.iter().enumerate() {
                 let size = compiled.geoms.get(i).and_then(|v| v.get(k)).map(|c| c.size).unwrap_or(g.size);
@@ -484,13 +703,75 @@ impl CollisionModel {
                         gap: g.gap,
                     },
                 });
-                names.push(if g.name.is_empty() {
-                    format!("#{} (body '{}')", geoms.len() - 1, body.name)
-                } else {
-                    format!("'{}'", g.name)
-                });
             }
         }
+        let refs = SceneRefs::resolve(scene)?;
+        let pairs = refs.pairs.iter().zip(&scene.pairs).map(|(&geom, p)| ExplicitPair { geom, params: scene_pair_params(p) }).collect();
+        Self::build(&bodies, geoms, &refs.excludes, pairs, scene.option.flags.filterparent, refuse_convex, &|g| SceneRefs::geom_label_of(scene, g))
+    }
+
+    /// The candidate pairs, explicit pairs first, then the others in geom order.
+    pub fn candidates(&self) -> &[Candidate] {
+        self.table.candidates()
+    }
+
+    /// The structural table (candidates, contact bound).
+    pub fn table(&self) -> &CollisionTable {
+        &self.table
+    }
+
+    /// An upper bound on the contacts one step can produce; a [`Contacts`]
+    /// of this capacity never overflows.
+    pub fn max_contacts(&self) -> usize {
+        self.table.max_contacts()
+    }
+
+    /// A contact buffer that never overflows for this model.
+    pub fn contact_buffer(&self) -> Contacts {
+        Contacts::with_capacity(self.table.max_contacts())
+    }
+
+    /// The parameters of a contact between geoms `a` and `b` from their
+    /// attributes, as MuJoCo mixes them.
+    pub fn mixed_params(&self, a: usize, b: usize) -> PairParams {
+        mix(&self.geoms[a].contact, &self.geoms[b].contact)
+    }
+
+    /// One collision pass ([`CollisionTable::collide`] on this model's geoms).
+    pub fn collide(
+        &self,
+        geom_xpos: &[f64],
+        geom_xmat: &[f64],
+        opt: &CollisionOptions,
+        out: &mut Contacts,
+    ) -> std::result::Result<usize, CollisionError> {
+        self.table.collide(self, geom_xpos, geom_xmat, opt, out)
+    }
+}
+
+/// The parameters of a scene's `<pair>`.
+pub fn scene_pair_params(p: &mxt_compiler::scene::ContactPair) -> PairParams {
+    PairParams {
+        condim: p.condim,
+        friction: p.friction,
+        solref: p.solref,
+        solreffriction: p.solreffriction,
+        solimp: p.solimp,
+        margin: p.margin,
+        gap: p.gap,
+    }
+}
+
+/// A scene's excludes (body pairs) and explicit pairs (geom pairs) resolved
+/// from names to ids, with errors naming the unknown ones.
+pub struct SceneRefs {
+    pub excludes: Vec<[usize; 2]>,
+    pub pairs: Vec<[usize; 2]>,
+}
+
+impl SceneRefs {
+    /// Resolves the scene's `<exclude>` and `<pair>` references.
+    pub fn resolve(scene: &Scene) -> Result<Self> {
         let ctx = |what: &str| format!("{}: contact {what}", scene.model);
         let body_id =
             |name: &str, what: &str| scene.body_index(name).ok_or_else(|| Error::invalid(ctx(what), format!("unknown body '{name}'")));
@@ -512,120 +793,24 @@ impl CollisionModel {
         };
         let mut pairs = Vec::with_capacity(scene.pairs.len());
         for p in &scene.pairs {
-            pairs.push(ExplicitPair {
-                geom: [geom_id(&p.geom1)?, geom_id(&p.geom2)?],
-                params: PairParams {
-                    condim: p.condim,
-                    friction: p.friction,
-                    solref: p.solref,
-                    solreffriction: p.solreffriction,
-                    solimp: p.solimp,
-                    margin: p.margin,
-                    gap: p.gap,
-                },
-            });
+            pairs.push([geom_id(&p.geom1)?, geom_id(&p.geom2)?]);
         }
-        let named = |g: usize| names.get(g).cloned().unwrap_or_else(|| format!("#{g}"));
-        Self::build(&bodies, geoms, &excludes, pairs, scene.option.flags.filterparent, refuse_convex, &|g| {
-            format!("{}: geom {}", scene.model, named(g))
-        })
+        Ok(Self { excludes, pairs })
     }
 
-    /// The candidate pairs, explicit pairs first, then the others in geom order.
-    pub fn candidates(&self) -> &[Candidate] {
-        &self.candidates
-    }
-
-    /// An upper bound on the contacts one step can produce; a [`Contacts`]
-    /// of this capacity never overflows.
-    pub fn max_contacts(&self) -> usize {
-        self.max_contacts
-    }
-
-    /// A contact buffer that never overflows for this model.
-    pub fn contact_buffer(&self) -> Contacts {
-        Contacts::with_capacity(self.max_contacts)
-    }
-
-    /// The parameters of a contact between geoms `a` and `b` from their
-    /// attributes, as MuJoCo mixes them.
-    pub fn mixed_params(&self, a: usize, b: usize) -> PairParams {
-        mix(&self.geoms[a].contact, &self.geoms[b].contact)
-    }
-
-    /// One collision pass: fills `out` with the contacts of every candidate
-    /// pair at the given global geom poses (`geom_xpos`: 3 per geom,
-    /// `geom_xmat`: 9 per geom, row-major). Returns the contact count, or an
-    /// overflow error (the buffer then holds the first `capacity` contacts
-    /// and [`Contacts::dropped`] tells how many did not fit).
-    pub fn collide(
-        &self,
-        geom_xpos: &[f64],
-        geom_xmat: &[f64],
-        opt: &CollisionOptions,
-        out: &mut Contacts,
-    ) -> std::result::Result<usize, CollisionError> {
-        out.clear();
-        let n = self.geoms.len();
-        if geom_xpos.len() != 3 * n {
-            return Err(CollisionError::PoseLength { what: "geom_xpos", expected: 3 * n, got: geom_xpos.len() });
-        }
-        if geom_xmat.len() != 9 * n {
-            return Err(CollisionError::PoseLength { what: "geom_xmat", expected: 9 * n, got: geom_xmat.len() });
-        }
-        if !opt.contact {
-            return Ok(0);
-        }
-        let pose = |g: usize| {
-            let mut p = GeomPose { pos: [0.0; 3], mat: [0.0; 9] };
-            p.pos.copy_from_slice(&geom_xpos[3 * g..3 * g + 3]);
-            p.mat.copy_from_slice(&geom_xmat[9 * g..9 * g + 9]);
-            p
-        };
-        let mut pre = PreContacts::new();
-        for cand in &self.candidates {
-            let [a, b] = cand.geom;
-            let mut params = match cand.pair {
-                Some(p) => self.pairs[p].params,
-                None => mix(&self.geoms[a].contact, &self.geoms[b].contact),
-            };
-            if let Some(o) = &opt.override_ {
-                params.margin = o.margin;
-                params.friction = o.friction;
-                params.solref = o.solref;
-                params.solreffriction = o.solref;
-                params.solimp = o.solimp;
-            }
-            let detect = params.margin + params.gap;
-            let (ga, gb) = (&self.geoms[a], &self.geoms[b]);
-            let (pa, pb) = (pose(a), pose(b));
-            if !bounding_overlap(ga, &pa, gb, &pb, detect) {
-                continue;
-            }
-            pre.clear();
-            narrow::collide(&ga.shape, &pa, &gb.shape, &pb, detect, &mut pre);
-            for c in pre.as_slice() {
-                out.push(Contact {
-                    dist: c.dist,
-                    pos: c.pos,
-                    frame: make_frame(c.normal, c.tangent),
-                    includemargin: params.margin,
-                    friction: params.friction,
-                    solref: params.solref,
-                    solreffriction: params.solreffriction,
-                    solimp: params.solimp,
-                    mu: 0.0,
-                    dim: params.condim,
-                    geom: [a, b],
-                    exclude: if c.dist > params.margin { 1 } else { 0 },
-                    efc_address: usize::MAX,
-                });
+    /// How error messages name geom `g` of the scene.
+    pub fn geom_label_of(scene: &Scene, g: usize) -> String {
+        let mut n = 0;
+        for body in &scene.bodies {
+            for geom in &body.geoms {
+                if n == g {
+                    let name = if geom.name.is_empty() { format!("#{g} (body '{}')", body.name) } else { format!("'{}'", geom.name) };
+                    return format!("{}: geom {name}", scene.model);
+                }
+                n += 1;
             }
         }
-        if out.dropped > 0 {
-            return Err(CollisionError::Overflow { found: out.list.len() + out.dropped, capacity: out.capacity });
-        }
-        Ok(out.len())
+        format!("{}: geom #{g}", scene.model)
     }
 }
 
@@ -642,12 +827,12 @@ fn unsupported(a: String, b: String, ka: GeomType, kb: GeomType) -> Error {
 }
 
 /// The bounding-sphere test (a plane against the other geom's sphere).
-fn bounding_overlap(a: &CollisionGeom, pa: &GeomPose, b: &CollisionGeom, pb: &GeomPose, margin: f64) -> bool {
+fn bounding_overlap(kind_a: GeomType, rbound_a: f64, pa: &GeomPose, rbound_b: f64, pb: &GeomPose, margin: f64) -> bool {
     use vec::{col, dot, norm, sub};
-    if a.shape.kind == GeomType::Plane {
-        return dot(col(&pa.mat, 2), sub(pb.pos, pa.pos)) <= b.shape.rbound() + margin;
+    if kind_a == GeomType::Plane {
+        return dot(col(&pa.mat, 2), sub(pb.pos, pa.pos)) <= rbound_b + margin;
     }
-    norm(sub(pb.pos, pa.pos)) <= a.shape.rbound() + b.shape.rbound() + margin
+    norm(sub(pb.pos, pa.pos)) <= rbound_a + rbound_b + margin
 }
 
 /// MuJoCo's mixing of two geoms' contact attributes: the higher priority

@@ -10,16 +10,15 @@
 //! - [`reference_constraint`]: `efc_vel = J qvel` and the reference
 //!   acceleration `efc_aref` (velocity stage).
 //!
-//! [`set_const`] gives the quantities MuJoCo's `mj_setConst` computes at
-//! qpos0 that the rows need (`dof_invweight0`, `body_invweight0`), and
-//! [`max_rows`] the row capacity. Nothing here allocates per step. See
+//! [`max_rows`] gives the exact row bound (the constants the rows need at
+//! qpos0 come from [`crate::setconst`]). Nothing here allocates per step.
+//! Overflows of the contact and row buffers are counted in
+//! `Data::warning_contactfull` and `Data::warning_cnstrfull`. See
 //! `docs/constraints.md`.
 
 use crate::collision::{CollisionOptions, ContactOverride};
 use crate::data::Data;
 use crate::efc::{ConstraintType, Efc};
-use crate::inertia::{crb, factor_m, solve_m};
-use crate::kinematics::{com_pos, kinematics};
 use crate::model::{disable, enable, Model};
 use mxt_compiler::scene::{Cone, JointType};
 
@@ -42,11 +41,9 @@ pub fn contact_rows(condim: u32, cone: Cone) -> usize {
     }
 }
 
-/// Most rows one step can produce: a friction-loss row per dof, two limit
-/// rows per hinge or slide and one per ball joint, and for each candidate
-/// geom pair its most contacts times the rows of its condim under either
-/// cone (so the cone option may change between steps).
-pub fn max_rows(m: &Model) -> usize {
+/// The rows that do not come from contacts, at most: a friction-loss row
+/// per dof, two limit rows per hinge or slide and one per ball joint.
+fn structural_rows(m: &Model) -> usize {
     let mut n = m.nv;
     for j in 0..m.njnt {
         n += match m.jnt_type[j] {
@@ -55,80 +52,46 @@ pub fn max_rows(m: &Model) -> usize {
             JointType::Free => 0,
         };
     }
-    let coll = &m.collision;
-    for cand in coll.candidates() {
-        let [a, b] = cand.geom;
-        let condim = match cand.pair {
-            Some(p) => coll.pairs[p].params.condim,
-            None => coll.mixed_params(a, b).condim,
-        };
-        let per = contact_rows(condim, Cone::Pyramidal).max(contact_rows(condim, Cone::Elliptic));
-        n += per * crate::collision::max_pair_contacts(coll.geoms[a].shape.kind, coll.geoms[b].shape.kind);
-    }
     n
 }
 
-/// MuJoCo's `mj_setConst` for the constraint rows: at qpos0, the mean
-/// diagonal of M^-1 per joint (`dof_invweight0`: the translational and the
-/// rotational dofs of a free joint separately, the three of a ball
-/// together) and, per body, the mean diagonal of `J M^-1 J'` for the
-/// translational and rotational Jacobians of its centre of mass
-/// (`body_invweight0`).
-pub fn set_const(m: &mut Model) {
-    let nv = m.nv;
-    let mut d = Data::new(m);
-    kinematics(m, &mut d);
-    com_pos(m, &mut d);
-    crb(m, &mut d);
-    factor_m(m, &mut d);
-    let mut x = vec![0.0; nv];
-    let mut minv_diag = vec![0.0; nv];
-    for i in 0..nv {
-        x.fill(0.0);
-        x[i] = 1.0;
-        solve_m(m, &d, &mut x);
-        minv_diag[i] = x[i];
+/// The non-contact rows the model's current fields can produce at most:
+/// one per dof with friction loss, two per limited hinge or slide, one per
+/// limited ball joint (the floor of the capped row capacity).
+pub fn fixed_rows(m: &Model) -> usize {
+    let friction = m.dof_frictionloss.iter().filter(|&&f| f > 0.0).count();
+    let limits: usize = (0..m.njnt)
+        .filter(|&j| m.jnt_limited[j])
+        .map(|j| match m.jnt_type[j] {
+            JointType::Hinge | JointType::Slide => 2,
+            JointType::Ball => 1,
+            JointType::Free => 0,
+        })
+        .sum();
+    friction + limits
+}
+
+/// Most rows one step can produce: a friction-loss row per dof, two limit
+/// rows per hinge or slide and one per ball joint, and for each candidate
+/// geom pair its most contacts times the rows of its condim (the pair's,
+/// else the geoms' mixed) under either cone (so the cone option may change
+/// between steps). The model's `nefc_max` is this, capped for large models
+/// (see [`crate::model::capacity`]).
+pub fn max_rows(m: &Model) -> usize {
+    let mut n = structural_rows(m);
+    for cand in m.collision.candidates() {
+        let [a, b] = cand.geom;
+        let condim = crate::collision::CollisionTable::params(m, cand).condim;
+        let per = contact_rows(condim, Cone::Pyramidal).max(contact_rows(condim, Cone::Elliptic));
+        n += per * crate::collision::max_pair_contacts(m.geom_type[a], m.geom_type[b]);
     }
-    let mut dof_w = vec![0.0; nv];
-    for j in 0..m.njnt {
-        let a = m.jnt_dofadr[j];
-        let mean = |r: std::ops::Range<usize>| r.clone().map(|i| minv_diag[i]).sum::<f64>() / r.len() as f64;
-        match m.jnt_type[j] {
-            JointType::Free => {
-                let (t, r) = (mean(a..a + 3), mean(a + 3..a + 6));
-                dof_w[a..a + 3].fill(t);
-                dof_w[a + 3..a + 6].fill(r);
-            }
-            JointType::Ball => {
-                let r = mean(a..a + 3);
-                dof_w[a..a + 3].fill(r);
-            }
-            JointType::Hinge | JointType::Slide => dof_w[a] = minv_diag[a],
-        }
-    }
-    let mut body_w = vec![0.0; 2 * m.nbody];
-    let mut jac = vec![0.0; 6 * nv];
-    for b in 1..m.nbody {
-        jac.fill(0.0);
-        let point = [d.xipos[3 * b], d.xipos[3 * b + 1], d.xipos[3 * b + 2]];
-        add_point_jac(m, &d.subtree_com, &d.cdof, b, &point, 1.0, &mut jac);
-        let mut diag = [0.0; 6];
-        for (r, v) in diag.iter_mut().enumerate() {
-            x.copy_from_slice(&jac[r * nv..(r + 1) * nv]);
-            solve_m(m, &d, &mut x);
-            *v = (0..nv).map(|i| jac[r * nv + i] * x[i]).sum();
-        }
-        body_w[2 * b] = (diag[0] + diag[1] + diag[2]) / 3.0;
-        body_w[2 * b + 1] = (diag[3] + diag[4] + diag[5]) / 3.0;
-    }
-    m.dof_invweight0 = dof_w;
-    m.body_invweight0 = body_w;
+    n
 }
 
 /// Adds `sign` times the Jacobian of the point `point` moving with body
 /// `body` into `jac` (6 x nv, row-major: translation x y z, then rotation
 /// x y z), MuJoCo's `mj_jac` over the dofs that move the body.
-fn add_point_jac(m: &Model, subtree_com: &[f64], cdof: &[f64], body: usize, point: &[f64; 3], sign: f64, jac: &mut [f64]) {
+pub(crate) fn add_point_jac(m: &Model, subtree_com: &[f64], cdof: &[f64], body: usize, point: &[f64; 3], sign: f64, jac: &mut [f64]) {
     let nv = m.nv;
     let r = m.body_rootid[body];
     let off = [point[0] - subtree_com[3 * r], point[1] - subtree_com[3 * r + 1], point[2] - subtree_com[3 * r + 2]];
@@ -157,15 +120,17 @@ pub fn collision_options(m: &Model) -> CollisionOptions {
 }
 
 /// Collision detection (MuJoCo's `mj_collision`): fills `d.contact` from the
-/// geom poses of the last `kinematics`. The buffer holds the model's worst
-/// case, so it does not overflow; if it did (a model edited after it was
-/// built), the contacts that did not fit are counted in
-/// `d.contact.dropped()`, never silently lost.
+/// geom poses of the last `kinematics` and the model's `geom_*` and
+/// `pair_*` fields as they are now. Contacts beyond the buffer
+/// (`Model::ncon_max`) are counted in `d.contact.dropped()` and added to
+/// `d.warning_contactfull` (MuJoCo's `mjWARN_CONTACTFULL`), never silently
+/// lost.
 pub fn fwd_collision(m: &Model, d: &mut Data) {
     let opt = collision_options(m);
     // The only errors are an overflow (counted in the buffer) and pose
     // arrays of the wrong length, which Data::new rules out.
-    let _ = m.collision.collide(&d.geom_xpos, &d.geom_xmat, &opt, &mut d.contact);
+    let _ = m.collision.collide(m, &d.geom_xpos, &d.geom_xmat, &opt, &mut d.contact);
+    d.warning_contactfull.record(d.contact.dropped());
 }
 
 /// Starts a row; `None` (and the overflow counted) when the rows are full.
@@ -318,6 +283,8 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
             con.efc_address = adr;
         }
     }
+    // MuJoCo's mjWARN_CNSTRFULL: rows beyond `Model::nefc_max`.
+    d.warning_cnstrfull.record(d.efc.overflow);
     project_rows(m, d);
 }
 

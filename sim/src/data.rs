@@ -4,6 +4,39 @@
 
 use crate::model::Model;
 
+/// MuJoCo's `mjWarningStat`: how many passes hit a warning and what the
+/// last one lost.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WarningStat {
+    /// Passes (steps, forwards) that hit it since the `Data` was made or reset.
+    pub number: usize,
+    /// What the last such pass lost (contacts or rows beyond the capacity).
+    pub lastinfo: usize,
+}
+
+impl WarningStat {
+    /// Counts a pass that lost `lost` items (nothing when 0).
+    #[inline]
+    pub fn record(&mut self, lost: usize) {
+        if lost > 0 {
+            self.number += 1;
+            self.lastinfo = lost;
+        }
+    }
+}
+
+/// Why a `Data` was not made.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum DataError {
+    /// One `Data` would take more than the model's `memory_limit`.
+    #[error(
+        "model '{model}': one Data needs {bytes} bytes, over the limit of {limit} bytes (Model::memory_limit, \
+         <size memory>); the largest buffer is {field} ({field_bytes} bytes): lower <size njmax>/<size nconmax>, \
+         raise <size memory>, or pick a solver that needs less (CG keeps no nv x nv or nefc x nv scratch)"
+    )]
+    TooLarge { model: String, bytes: usize, limit: usize, field: &'static str, field_bytes: usize },
+}
+
 /// Simulation state and stage outputs. Field names and layouts are MuJoCo's.
 #[derive(Clone, Debug)]
 pub struct Data {
@@ -85,10 +118,18 @@ pub struct Data {
     pub solver_niter: usize,
     /// Per-iteration statistics and costs of the last constraint solve.
     pub solver_stats: crate::solver::SolverStats,
-    /// MuJoCo's `mjModel.stat.meaninertia`: the mean diagonal of the inertia at
-    /// `qpos0` (kept here because it takes a position pass to compute; it scales
-    /// the solvers' tolerances).
+    /// A copy of `Model::stat_meaninertia` made by [`Data::new`], kept for
+    /// readers of the former field; the solvers read the model's.
     pub stat_meaninertia: f64,
+    /// MuJoCo's `mjWARN_CONTACTFULL`: passes whose contacts did not all fit
+    /// `Model::ncon_max` (the dropped ones make no force).
+    pub warning_contactfull: WarningStat,
+    /// MuJoCo's `mjWARN_CNSTRFULL`: passes whose constraint rows did not
+    /// all fit `Model::nefc_max`.
+    pub warning_cnstrfull: WarningStat,
+    /// Steps not integrated because `opt.integrator` is one mxt-sim does
+    /// not implement (`implicit`; see [`crate::integrate::integrate`]).
+    pub warning_badintegrator: WarningStat,
 
     // Scratch (not part of MuJoCo's public data, kept here so no stage allocates).
     pub(crate) cacc: Vec<f64>,
@@ -110,7 +151,32 @@ pub struct Data {
 impl Data {
     /// Allocates every buffer and sets the state to the model's reference
     /// pose (qpos0, zero velocity and controls, mocap bodies at their model pose).
+    /// It does not check the size: [`Data::try_new`] does, for models that
+    /// may be large ([`Model::memory_per_world`]).
     pub fn new(m: &Model) -> Data {
+        Data::with_capacities(m, m.ncon_max, m.nefc_max)
+    }
+
+    /// As [`Data::new`], refusing (instead of trying to allocate) a `Data`
+    /// larger than `Model::memory_limit`, with an error that names the
+    /// largest buffer.
+    pub fn try_new(m: &Model) -> Result<Data, DataError> {
+        let parts = buffer_bytes(m);
+        let bytes: usize = parts.iter().map(|(_, b)| b).sum();
+        if bytes > m.memory_limit {
+            let (field, field_bytes) = parts.iter().copied().max_by_key(|(_, b)| *b).unwrap_or(("none", 0));
+            return Err(DataError::TooLarge { model: m.name.clone(), bytes, limit: m.memory_limit, field, field_bytes });
+        }
+        Ok(Data::new(m))
+    }
+
+    /// A `Data` without room for contacts or rows (for the position passes
+    /// of [`crate::setconst`]).
+    pub(crate) fn scratch(m: &Model) -> Data {
+        Data::with_capacities(m, 0, 0)
+    }
+
+    fn with_capacities(m: &Model, ncon: usize, nefc: usize) -> Data {
         let (nq, nv, nu, nb, nj, ng, ns) = (m.nq, m.nv, m.nu, m.nbody, m.njnt, m.ngeom, m.nsite);
         let mut moment_rowadr = Vec::with_capacity(nu);
         let mut adr = 0;
@@ -168,12 +234,15 @@ impl Data {
             qH: vec![0.0; m.nM],
             qHDiagInv: vec![0.0; nv],
             qDeriv: vec![0.0; m.nM],
-            contact: crate::collision::Contacts::with_capacity(m.ncon_max),
-            efc: crate::efc::Efc::with_capacity(m.nefc_max, nv),
+            contact: crate::collision::Contacts::with_capacity(ncon),
+            efc: crate::efc::Efc::with_capacity(nefc, nv),
             qacc_warmstart: vec![0.0; nv],
             solver_niter: 0,
             solver_stats: crate::solver::SolverStats::new(),
-            stat_meaninertia: 1.0,
+            stat_meaninertia: m.stat_meaninertia,
+            warning_contactfull: WarningStat::default(),
+            warning_cnstrfull: WarningStat::default(),
+            warning_badintegrator: WarningStat::default(),
             cacc: vec![0.0; 6 * nb],
             cfrc_body: vec![0.0; 6 * nb],
             scratch_nv: vec![0.0; nv],
@@ -184,17 +253,9 @@ impl Data {
             rk_dvel: vec![0.0; nv],
             rk_dacc: vec![0.0; nv],
             cons_jac: vec![0.0; 6 * nv],
-            solver_ws: crate::solver::Workspace::new(m.nefc_max, nv, m.nM),
+            solver_ws: crate::solver::Workspace::for_solver(nefc, nv, m.nM, m.opt.solver),
         };
         d.reset(m);
-        if nv > 0 {
-            // On a copy, so a new Data holds no stage output (as mj_makeData).
-            let mut t = d.clone();
-            crate::kinematics::kinematics(m, &mut t);
-            crate::kinematics::com_pos(m, &mut t);
-            crate::inertia::crb(m, &mut t);
-            d.stat_meaninertia = (0..nv).map(|i| t.qM[m.dof_Madr[i]]).sum::<f64>() / nv as f64;
-        }
         d
     }
 
@@ -209,6 +270,9 @@ impl Data {
         self.qfrc_applied.fill(0.0);
         self.xfrc_applied.fill(0.0);
         self.qacc.fill(0.0);
+        self.warning_contactfull = WarningStat::default();
+        self.warning_cnstrfull = WarningStat::default();
+        self.warning_badintegrator = WarningStat::default();
         for b in 0..m.nbody {
             let id = m.body_mocapid[b];
             if id >= 0 {
@@ -235,6 +299,29 @@ impl Data {
         }
         out
     }
+}
+
+/// The buffers [`Data::new`] allocates for `m`, by name, in bytes: every
+/// array of the state and of the stages, the contact list, the constraint
+/// rows and the solver's scratch (sized for `m.opt.solver`).
+pub fn buffer_bytes(m: &Model) -> Vec<(&'static str, usize)> {
+    use std::mem::size_of;
+    let f = size_of::<f64>();
+    let (nq, nv, nu, nb, nj, ng, ns) = (m.nq, m.nv, m.nu, m.nbody, m.njnt, m.ngeom, m.nsite);
+    let njmom: usize = m.actuator_momentnum.iter().sum();
+    // Counts of f64 per dimension, as allocated in `with_capacities`.
+    let per_nv = 18 + 3 * 6 + 2 * 4;
+    let per_body = 6 + 3 + 4 + 9 + 3 + 9 + 3 + 10 + 10 + 6 + 6 + 6;
+    let small = f * (2 * nq + per_nv * nv + per_body * nb + 6 * nj + 12 * ng + 12 * ns + 7 * m.nmocap + 4 * m.nM + 4 * nu + njmom)
+        + size_of::<usize>() * (2 * nu + njmom);
+    let mut out = vec![
+        ("state and stage arrays", small),
+        ("solver_stats", crate::solver::NSOLVER * size_of::<crate::solver::SolverStat>()),
+        ("contact (ncon_max contacts)", m.ncon_max * size_of::<crate::collision::Contact>()),
+    ];
+    out.extend(crate::efc::Efc::buffer_bytes(m.nefc_max, nv));
+    out.extend(crate::solver::Workspace::buffer_bytes(m.nefc_max, nv, m.nM, m.opt.solver));
+    out
 }
 
 /// Expands a symmetric matrix in `qM`'s tree-sparse layout to dense row-major nv x nv.

@@ -128,6 +128,13 @@ impl Efc {
         }
     }
 
+    /// The buffers [`Efc::with_capacity`] allocates, by name, in bytes.
+    pub fn buffer_bytes(capacity: usize, nv: usize) -> Vec<(&'static str, usize)> {
+        use std::mem::size_of;
+        let per_row = size_of::<ConstraintType>() + size_of::<usize>() + size_of::<ConstraintState>() + 14 * size_of::<f64>();
+        vec![("efc_J (nefc_max x nv, dense)", capacity * nv * size_of::<f64>()), ("efc rows", capacity * per_row)]
+    }
+
     /// Forgets every row (keeps the storage).
     pub fn clear(&mut self) {
         self.nefc = 0;

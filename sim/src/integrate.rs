@@ -355,12 +355,27 @@ pub fn step(m: &Model, d: &mut Data) {
 }
 
 /// Runs the model's integrator on a state whose `forward` is done.
+///
+/// MuJoCo's `implicit` integrator (full derivatives of the bias forces) is
+/// not implemented. A model is refused with it when built, and
+/// [`Model::validate`] refuses it after `m.opt.integrator` was set by hand;
+/// if a model that was not validated gets here with it, the state is not
+/// advanced (time included) and `d.warning_badintegrator` counts the step,
+/// rather than integrating with another scheme silently. [`try_step`]
+/// validates first and returns the error.
 pub fn integrate(m: &Model, d: &mut Data) {
     match m.opt.integrator {
         Integrator::Euler => euler(m, d),
         Integrator::ImplicitFast => implicitfast(m, d),
         Integrator::RK4 => runge_kutta4(m, d),
-        // Rejected by Model::from_scene.
-        Integrator::Implicit => implicitfast(m, d),
+        Integrator::Implicit => d.warning_badintegrator.record(1),
     }
+}
+
+/// [`Model::validate`], then [`step`]: the error instead of a step the
+/// model's options do not allow.
+pub fn try_step(m: &Model, d: &mut Data) -> mxt_compiler::Result<()> {
+    m.validate()?;
+    step(m, d);
+    Ok(())
 }

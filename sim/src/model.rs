@@ -78,9 +78,22 @@ pub struct Options {
     pub enableflags: u32,
 }
 
+impl Default for Options {
+    /// The options of a default `<option>`.
+    fn default() -> Self {
+        options(&scene::SimOptions::default())
+    }
+}
+
 /// The static model. Field names and layouts are MuJoCo's; ids that MuJoCo
 /// marks absent with -1 are `i32` here too.
-#[derive(Clone, Debug)]
+///
+/// The per-step stages read these arrays and nothing else, so editing a
+/// field (`geom_friction`, `body_mass`, `opt.timestep`, ...) takes effect at
+/// the next step; quantities MuJoCo derives once (`body_subtreemass`,
+/// `geom_rbound`, `*_invweight0`) follow only after [`crate::setconst`], as
+/// after `mj_setConst`. See docs/sim.md, "Editing a Model".
+#[derive(Clone, Debug, Default)]
 pub struct Model {
     /// Model name (`<mujoco model=...>`), used in error messages.
     pub name: String,
@@ -162,6 +175,26 @@ pub struct Model {
     pub geom_gap: Vec<f64>,
     pub geom_priority: Vec<i32>,
     pub geom_solmix: Vec<f64>,
+    /// Radius of each geom's bounding sphere (0 for planes), from its type
+    /// and size (MuJoCo's `geom_rbound`, recomputed by [`crate::setconst`]).
+    pub geom_rbound: Vec<f64>,
+
+    /// Explicit `<contact><pair>`s (MuJoCo's `pair_*`): geoms, condim and
+    /// the contact parameters, which replace the mixed geom attributes.
+    pub npair: usize,
+    pub pair_geom1: Vec<usize>,
+    pub pair_geom2: Vec<usize>,
+    pub pair_dim: Vec<u32>,
+    /// 5 per pair: sliding (2), torsional, rolling (2).
+    pub pair_friction: Vec<f64>,
+    pub pair_solref: Vec<f64>,
+    pub pair_solreffriction: Vec<f64>,
+    pub pair_solimp: Vec<f64>,
+    pub pair_margin: Vec<f64>,
+    pub pair_gap: Vec<f64>,
+    /// `<contact><exclude>` body pairs, MuJoCo's `(body1 << 16) + body2`.
+    pub nexclude: usize,
+    pub exclude_signature: Vec<i32>,
 
     pub site_bodyid: Vec<usize>,
     pub site_pos: Vec<f64>,
@@ -196,12 +229,30 @@ pub struct Model {
     pub names_site: Vec<String>,
     pub names_actuator: Vec<String>,
 
-    /// Collision detection: candidate geom pairs and their colliders.
-    pub collision: crate::collision::CollisionModel,
-    /// Capacity of `Data::contact` (most contacts one step can produce).
+    /// MuJoCo's `stat.meaninertia`: the mean diagonal of the inertia at
+    /// `qpos0`, computed when the model is built (MuJoCo's compiler; 4.0.1's
+    /// `mj_setConst` leaves it alone, and so does [`crate::setconst`]). It
+    /// scales the solvers' tolerances.
+    pub stat_meaninertia: f64,
+
+    /// The structural collision table derived from the `geom_*`, `pair_*`,
+    /// `exclude_*` and `body_*` fields (candidate pairs, contact bound); the
+    /// step reads every geom attribute from the fields themselves.
+    /// [`Model::build_collision`] recomputes it.
+    pub collision: crate::collision::CollisionTable,
+    /// Capacity of `Data::contact` (MuJoCo's `nconmax`): `<size nconmax>`
+    /// when given, else the exact worst case capped as docs/sim.md says
+    /// ([`capacity`]). Contacts beyond it are counted in
+    /// `Data::warning_contactfull`.
     pub ncon_max: usize,
-    /// Capacity of `Data::efc` (most constraint rows one step can produce).
+    /// Capacity of `Data::efc` (MuJoCo's `njmax`): `<size njmax>` when
+    /// given, else the exact worst case capped ([`capacity`]). Rows beyond it
+    /// are counted in `Data::warning_cnstrfull`.
     pub nefc_max: usize,
+    /// Most bytes one `Data` may take ([`Model::memory_per_world`]);
+    /// `Data::try_new` refuses a larger one. `<size memory>` when given,
+    /// else [`capacity::DEFAULT_MEMORY`].
+    pub memory_limit: usize,
 }
 
 /// MuJoCo's parameter vector lengths.
@@ -230,130 +281,60 @@ impl Model {
         Model::from_compiled(scene, &compiled)
     }
 
-    /// Builds the model from a scene and its compiled quantities.
+    /// Builds the model from a scene and its compiled quantities, in the
+    /// steps of MuJoCo's compiler: bodies, joints and dofs, geoms and sites,
+    /// the tree-sparse inertia layout, actuators, contact pairs and
+    /// excludes, the collision table, then [`crate::setconst`] and the
+    /// statistics, then the capacities.
     pub fn from_compiled(scene: &Scene, c: &Compiled) -> Result<Model> {
-        let ctx = |what: &str| format!("model '{}': {what}", scene.model);
         check_supported(scene)?;
         let nbody = scene.bodies.len();
         if c.bodies.len() != nbody || c.geoms.len() != nbody {
-            return Err(Error::invalid(ctx("compiled"), "compiled quantities do not match the scene's bodies"));
+            return Err(Error::invalid(ctx(scene, "compiled"), "compiled quantities do not match the scene's bodies"));
         }
-        let njnt: usize = scene.bodies.iter().map(|b| b.joints.len()).sum();
         let nq: usize = scene.joints().map(|(_, j)| j.kind.nq()).sum();
-        let nv: usize = scene.joints().map(|(_, j)| j.kind.nv()).sum();
         if c.qpos0.len() != nq {
-            return Err(Error::invalid(ctx("compiled"), format!("qpos0 has {} numbers, the joints need {nq}", c.qpos0.len())));
+            return Err(Error::invalid(
+                ctx(scene, "compiled"),
+                format!("qpos0 has {} numbers, the joints need {nq}", c.qpos0.len()),
+            ));
         }
-
-        // A model built with contacts off may hold geom pairs mxt has no
-        // collider for: they are left out rather than refused (see
-        // `CollisionModel::new_skipping_unsupported`).
-        let contacts_on = scene.option.flags.contact && scene.option.flags.constraint;
-        let collision = crate::collision::CollisionModel::from_compiled(scene, c, contacts_on)?;
         let mut m = Model {
             name: scene.model.clone(),
-            nq,
-            nv,
-            nu: scene.actuators.len(),
-            nbody,
-            njnt,
-            ngeom: 0,
-            nsite: 0,
-            nmocap: 0,
-            nM: 0,
-            collision,
-            ncon_max: 0,
-            nefc_max: 0,
             opt: options(&scene.option),
-            body_parentid: Vec::with_capacity(nbody),
-            body_rootid: Vec::with_capacity(nbody),
-            body_weldid: Vec::with_capacity(nbody),
-            body_mocapid: Vec::with_capacity(nbody),
-            body_jntnum: Vec::with_capacity(nbody),
-            body_jntadr: Vec::with_capacity(nbody),
-            body_dofnum: Vec::with_capacity(nbody),
-            body_dofadr: Vec::with_capacity(nbody),
-            body_geomnum: Vec::with_capacity(nbody),
-            body_geomadr: Vec::with_capacity(nbody),
-            body_pos: Vec::with_capacity(3 * nbody),
-            body_quat: Vec::with_capacity(4 * nbody),
-            body_ipos: Vec::with_capacity(3 * nbody),
-            body_iquat: Vec::with_capacity(4 * nbody),
-            body_mass: Vec::with_capacity(nbody),
-            body_subtreemass: vec![0.0; nbody],
-            body_inertia: Vec::with_capacity(3 * nbody),
-            body_invweight0: vec![0.0; 2 * nbody],
-            jnt_type: Vec::new(),
-            jnt_qposadr: Vec::new(),
-            jnt_dofadr: Vec::new(),
-            jnt_bodyid: Vec::new(),
-            jnt_pos: Vec::new(),
-            jnt_axis: Vec::new(),
-            jnt_stiffness: Vec::new(),
-            jnt_range: Vec::new(),
-            jnt_limited: Vec::new(),
-            jnt_margin: Vec::new(),
-            jnt_solref: Vec::new(),
-            jnt_solimp: Vec::new(),
-            dof_bodyid: Vec::new(),
-            dof_jntid: Vec::new(),
-            dof_parentid: Vec::new(),
-            dof_Madr: Vec::new(),
-            dof_armature: Vec::new(),
-            dof_damping: Vec::new(),
-            dof_frictionloss: Vec::new(),
-            dof_solref: Vec::new(),
-            dof_solimp: Vec::new(),
-            dof_invweight0: Vec::new(),
-            geom_type: Vec::new(),
-            geom_bodyid: Vec::new(),
-            geom_pos: Vec::new(),
-            geom_quat: Vec::new(),
-            geom_size: Vec::new(),
-            geom_contype: Vec::new(),
-            geom_conaffinity: Vec::new(),
-            geom_condim: Vec::new(),
-            geom_friction: Vec::new(),
-            geom_solref: Vec::new(),
-            geom_solimp: Vec::new(),
-            geom_margin: Vec::new(),
-            geom_gap: Vec::new(),
-            geom_priority: Vec::new(),
-            geom_solmix: Vec::new(),
-            site_bodyid: Vec::new(),
-            site_pos: Vec::new(),
-            site_quat: Vec::new(),
-            actuator_trntype: Vec::new(),
-            actuator_trnid: Vec::new(),
-            actuator_gear: Vec::new(),
-            actuator_dyntype: Vec::new(),
-            actuator_gaintype: Vec::new(),
-            actuator_biastype: Vec::new(),
-            actuator_dynprm: Vec::new(),
-            actuator_gainprm: Vec::new(),
-            actuator_biasprm: Vec::new(),
-            actuator_ctrllimited: Vec::new(),
-            actuator_ctrlrange: Vec::new(),
-            actuator_forcelimited: Vec::new(),
-            actuator_forcerange: Vec::new(),
             qpos0: c.qpos0.clone(),
             qpos_spring: c.qpos0.clone(),
-            free_standalone: Vec::new(),
-            actuator_momentnum: Vec::new(),
-            names_body: Vec::with_capacity(nbody),
-            names_jnt: Vec::new(),
-            names_geom: Vec::new(),
-            names_site: Vec::new(),
-            names_actuator: Vec::new(),
+            ..Model::default()
         };
+        m.bodies_joints_and_dofs(scene, c)?;
+        m.geoms_and_sites(scene, c)?;
+        m.tree_sparse_layout();
+        m.actuators(scene)?;
+        m.contact_pairs(scene)?;
+        // A model built with contacts off may hold geom pairs mxt has no
+        // collider for: they are left out rather than refused.
+        let contacts_on = scene.option.flags.contact && scene.option.flags.constraint;
+        m.build_collision_named(contacts_on, &|g| crate::collision::SceneRefs::geom_label_of(scene, g))?;
+        crate::setconst::setconst(&mut m);
+        crate::setconst::set_stat(&mut m);
+        m.set_capacities(&scene.size).map_err(|e| Error::invalid(ctx(scene, "<size>"), e))?;
+        Ok(m)
+    }
 
-        // Bodies, joints, dofs, geoms, sites in MuJoCo's order.
+    /// Bodies (tree, weld groups, mocap ids, frames, inertials), their
+    /// joints and the joints' dofs, in MuJoCo's order.
+    fn bodies_joints_and_dofs(&mut self, scene: &Scene, c: &Compiled) -> Result<()> {
+        let m = self;
+        let nbody = scene.bodies.len();
+        m.nbody = nbody;
+        m.body_subtreemass = vec![0.0; nbody];
+        m.body_invweight0 = vec![0.0; 2 * nbody];
         let mut last_dof_of_body: Vec<i32> = vec![-1; nbody];
         let (mut qadr, mut vadr) = (0usize, 0usize);
         for (i, body) in scene.bodies.iter().enumerate() {
             let parent = if i == 0 { 0 } else { body.parent };
             if i > 0 && parent >= i {
-                return Err(Error::invalid(ctx(&format!("body '{}'", body.name)), "parent must come before the body"));
+                return Err(Error::invalid(ctx(scene, &format!("body '{}'", body.name)), "parent must come before the body"));
             }
             m.body_parentid.push(parent);
             m.body_rootid.push(if i == 0 {
@@ -424,9 +405,33 @@ impl Model {
                 qadr += joint.kind.nq();
             }
             last_dof_of_body[i] = parent_dof;
+        }
+        m.njnt = m.jnt_type.len();
+        m.nq = qadr;
+        m.nv = vadr;
+        m.dof_invweight0 = vec![0.0; vadr];
+        // Standalone free bodies: a free joint and no jointed descendant.
+        let mut jointed_below = vec![false; nbody];
+        for i in (1..nbody).rev() {
+            if jointed_below[i] || m.body_jntnum[i] > 0 {
+                jointed_below[m.body_parentid[i]] = true;
+            }
+        }
+        for i in 1..nbody {
+            if m.body_jntnum[i] == 1 && m.jnt_type[m.body_jntadr[i] as usize] == JointType::Free && !jointed_below[i] {
+                m.free_standalone.push(i);
+            }
+        }
+        Ok(())
+    }
 
+    /// Geoms (frames and sizes from the compiled quantities, contact
+    /// attributes from the scene) and sites, body by body.
+    fn geoms_and_sites(&mut self, scene: &Scene, c: &Compiled) -> Result<()> {
+        let m = self;
+        for (i, body) in scene.bodies.iter().enumerate() {
             if c.geoms[i].len() != body.geoms.len() {
-                return Err(Error::invalid(ctx(&format!("body '{}'", body.name)), "compiled geoms do not match the body's geoms"));
+                return Err(Error::invalid(ctx(scene, &format!("body '{}'", body.name)), "compiled geoms do not match the body's geoms"));
             }
             m.body_geomnum.push(body.geoms.len());
             m.body_geomadr.push(if body.geoms.is_empty() { -1 } else { m.geom_type.len() as i32 });
@@ -449,7 +454,7 @@ impl Model {
                 m.names_geom.push(g.name.clone());
             }
             for s in &body.sites {
-                let (pos, quat) = site_frame(s).map_err(|e| Error::invalid(ctx(&format!("site '{}'", s.name)), e))?;
+                let (pos, quat) = site_frame(s).map_err(|e| Error::invalid(ctx(scene, &format!("site '{}'", s.name)), e))?;
                 m.site_bodyid.push(i);
                 m.site_pos.extend_from_slice(&pos);
                 m.site_quat.extend_from_slice(&quat);
@@ -458,46 +463,34 @@ impl Model {
         }
         m.ngeom = m.geom_type.len();
         m.nsite = m.site_bodyid.len();
+        m.geom_rbound = vec![0.0; m.ngeom];
+        Ok(())
+    }
 
-        // Subtree masses (children come after parents).
-        for i in 0..nbody {
-            m.body_subtreemass[i] = m.body_mass[i];
-        }
-        for i in (1..nbody).rev() {
-            let p = m.body_parentid[i];
-            m.body_subtreemass[p] += m.body_subtreemass[i];
-        }
-
-        // Tree-sparse inertia layout: row i has 1 + (number of ancestor dofs) entries.
+    /// MuJoCo's classic tree-sparse inertia layout: row i has 1 + (number
+    /// of ancestor dofs) entries.
+    fn tree_sparse_layout(&mut self) {
         let mut adr = 0;
-        for i in 0..nv {
-            m.dof_Madr.push(adr);
+        self.dof_Madr = Vec::with_capacity(self.nv);
+        for i in 0..self.nv {
+            self.dof_Madr.push(adr);
             let mut depth = 1;
-            let mut j = m.dof_parentid[i];
+            let mut j = self.dof_parentid[i];
             while j >= 0 {
                 depth += 1;
-                j = m.dof_parentid[j as usize];
+                j = self.dof_parentid[j as usize];
             }
             adr += depth;
         }
-        m.nM = adr;
+        self.nM = adr;
+    }
 
-        // Standalone free bodies: a free joint and no jointed descendant.
-        let mut jointed_below = vec![false; nbody];
-        for i in (1..nbody).rev() {
-            if jointed_below[i] || m.body_jntnum[i] > 0 {
-                jointed_below[m.body_parentid[i]] = true;
-            }
-        }
-        for i in 1..nbody {
-            if m.body_jntnum[i] == 1 && m.jnt_type[m.body_jntadr[i] as usize] == JointType::Free && !jointed_below[i] {
-                m.free_standalone.push(i);
-            }
-        }
-
-        // Actuators.
+    /// Actuators (joint transmissions only).
+    fn actuators(&mut self, scene: &Scene) -> Result<()> {
+        let m = self;
+        m.nu = scene.actuators.len();
         for a in &scene.actuators {
-            let actx = || ctx(&format!("actuator '{}'", a.name));
+            let actx = || ctx(scene, &format!("actuator '{}'", a.name));
             let jid = m
                 .names_jnt
                 .iter()
@@ -525,11 +518,61 @@ impl Model {
             m.actuator_forcerange.extend_from_slice(&a.forcerange);
             m.names_actuator.push(a.name.clone());
         }
-        m.dof_invweight0 = vec![0.0; nv];
-        crate::constraint::set_const(&mut m);
-        m.ncon_max = m.collision.max_contacts();
-        m.nefc_max = crate::constraint::max_rows(&m);
-        Ok(m)
+        Ok(())
+    }
+
+    /// Explicit `<pair>`s and `<exclude>`s, names resolved to ids.
+    fn contact_pairs(&mut self, scene: &Scene) -> Result<()> {
+        let refs = crate::collision::SceneRefs::resolve(scene)?;
+        if !refs.excludes.is_empty() && self.nbody > 1 << 15 {
+            return Err(Error::invalid(
+                ctx(scene, "<contact><exclude>"),
+                format!("{} bodies do not fit MuJoCo's 16-bit exclude signature", self.nbody),
+            ));
+        }
+        for e in &refs.excludes {
+            self.exclude_signature.push(((e[0] as i32) << 16) + e[1] as i32);
+        }
+        self.nexclude = refs.excludes.len();
+        for (p, g) in scene.pairs.iter().zip(&refs.pairs) {
+            self.pair_geom1.push(g[0]);
+            self.pair_geom2.push(g[1]);
+            self.pair_dim.push(p.condim);
+            self.pair_friction.extend_from_slice(&p.friction);
+            self.pair_solref.extend_from_slice(&p.solref);
+            self.pair_solreffriction.extend_from_slice(&p.solreffriction);
+            self.pair_solimp.extend_from_slice(&p.solimp);
+            self.pair_margin.push(p.margin);
+            self.pair_gap.push(p.gap);
+        }
+        self.npair = scene.pairs.len();
+        Ok(())
+    }
+
+    /// Recomputes the structural collision table from the model's fields
+    /// (`geom_type`, `geom_bodyid`, `geom_contype`/`conaffinity`,
+    /// `body_weldid`, `body_parentid`, `pair_geom*`, `exclude_signature`,
+    /// the filterparent flag): needed after editing one of those, since the
+    /// candidate pairs are fixed between calls. Pairs that need the general
+    /// convex collider are an error. Capacities are left as they are.
+    pub fn build_collision(&mut self) -> Result<()> {
+        let name = self.name.clone();
+        let labels = self.names_geom.clone();
+        self.build_collision_named(true, &|g| match labels.get(g) {
+            Some(n) if !n.is_empty() => format!("{name}: geom '{n}'"),
+            _ => format!("{name}: geom #{g}"),
+        })
+    }
+
+    fn build_collision_named(&mut self, refuse_convex: bool, label: &dyn Fn(usize) -> String) -> Result<()> {
+        let movable: Vec<bool> = (0..self.nbody).map(|b| self.body_jntnum[self.body_weldid[b]] > 0).collect();
+        let excludes: Vec<[usize; 2]> =
+            self.exclude_signature.iter().map(|&s| [(s >> 16) as usize, (s & 0xffff) as usize]).collect();
+        let pairs: Vec<[usize; 2]> = self.pair_geom1.iter().zip(&self.pair_geom2).map(|(&a, &b)| [a, b]).collect();
+        let bodies = crate::collision::TableBodies { parentid: &self.body_parentid, weldid: &self.body_weldid, movable: &movable };
+        let filterparent = !self.disabled(disable::FILTERPARENT);
+        self.collision = crate::collision::CollisionTable::build(&*self, bodies, &excludes, &pairs, filterparent, refuse_convex, label)?;
+        Ok(())
     }
 
     /// Whether the `mjtDisableBit` `bit` is set.
@@ -577,6 +620,175 @@ impl Model {
             && self.geom_contype.iter().zip(&self.geom_conaffinity).any(|(&t, &a)| t != 0 || a != 0);
         limits || friction || contacts
     }
+}
+
+impl crate::collision::CollisionGeoms for Model {
+    fn ngeom(&self) -> usize {
+        self.ngeom
+    }
+    #[inline]
+    fn shape(&self, g: usize) -> crate::collision::GeomShape {
+        let s = &self.geom_size[3 * g..3 * g + 3];
+        crate::collision::GeomShape { kind: self.geom_type[g], size: [s[0], s[1], s[2]] }
+    }
+    #[inline]
+    fn rbound(&self, g: usize) -> f64 {
+        self.geom_rbound[g]
+    }
+    #[inline]
+    fn body(&self, g: usize) -> usize {
+        self.geom_bodyid[g]
+    }
+    #[inline]
+    fn contact(&self, g: usize) -> crate::collision::GeomContact {
+        let f = &self.geom_friction[3 * g..3 * g + 3];
+        let r = &self.geom_solref[2 * g..2 * g + 2];
+        let i = &self.geom_solimp[5 * g..5 * g + 5];
+        crate::collision::GeomContact {
+            contype: self.geom_contype[g],
+            conaffinity: self.geom_conaffinity[g],
+            condim: self.geom_condim[g],
+            priority: self.geom_priority[g],
+            friction: [f[0], f[1], f[2]],
+            solmix: self.geom_solmix[g],
+            solref: [r[0], r[1]],
+            solimp: [i[0], i[1], i[2], i[3], i[4]],
+            margin: self.geom_margin[g],
+            gap: self.geom_gap[g],
+        }
+    }
+    #[inline]
+    fn pair_params(&self, p: usize) -> crate::collision::PairParams {
+        let f = &self.pair_friction[5 * p..5 * p + 5];
+        let r = &self.pair_solref[2 * p..2 * p + 2];
+        let rf = &self.pair_solreffriction[2 * p..2 * p + 2];
+        let i = &self.pair_solimp[5 * p..5 * p + 5];
+        crate::collision::PairParams {
+            condim: self.pair_dim[p],
+            friction: [f[0], f[1], f[2], f[3], f[4]],
+            solref: [r[0], r[1]],
+            solreffriction: [rf[0], rf[1]],
+            solimp: [i[0], i[1], i[2], i[3], i[4]],
+            margin: self.pair_margin[p],
+            gap: self.pair_gap[p],
+        }
+    }
+}
+
+/// How a model's contact and constraint capacities and its memory limit
+/// are chosen (docs/sim.md, "Capacities"). MuJoCo sizes one arena from
+/// `<size memory>` (or `nconmax`/`njmax`); mxt sizes `Data::contact` and
+/// `Data::efc` separately:
+///
+/// - `ncon_max` = `<size nconmax>` when given (>= 0), else
+///   `min(exact, max(NCON_FLOOR, NCON_PER_GEOM * ngeom))`, where `exact` is
+///   the most contacts the candidate pairs can produce
+///   ([`crate::collision::CollisionTable::max_contacts`]);
+/// - `nefc_max` = `<size njmax>` when given (>= 0), else
+///   `min(exact_rows, fixed + MAX_ROWS_PER_CONTACT * ncon_max,
+///   max(fixed, EFC_J_BYTES / (8 nv)))`: the exact worst case
+///   ([`crate::constraint::max_rows`]) unless the dense `efc_J` (nefc x nv)
+///   would pass `EFC_J_BYTES`; `fixed` are the friction-loss and limit rows;
+/// - `memory_limit` = `<size memory>` (bytes, suffix K, M, G, T allowed)
+///   when given, else `DEFAULT_MEMORY`: `Data::try_new` refuses a `Data`
+///   larger than this.
+///
+/// Small models (every model in the tests) get their exact worst case, so
+/// they never overflow; a larger one overflows at run time, counted in
+/// `Data::warning_contactfull` / `Data::warning_cnstrfull`.
+pub mod capacity {
+    /// Contacts every model may hold, whatever its size.
+    pub const NCON_FLOOR: usize = 10_000;
+    /// Contacts per geom beyond the floor.
+    pub const NCON_PER_GEOM: usize = 8;
+    /// Most rows one contact takes (condim 6, pyramidal).
+    pub const MAX_ROWS_PER_CONTACT: usize = 10;
+    /// Budget of the dense `efc_J` under the default rule (128 MiB).
+    pub const EFC_J_BYTES: usize = 128 << 20;
+    /// Default most bytes of one `Data` (2 GiB).
+    pub const DEFAULT_MEMORY: usize = 2 << 30;
+
+    /// Parses MuJoCo's `<size memory>`: bytes with an optional K, M, G or T
+    /// suffix (powers of 1024); "-1" means unset.
+    pub fn parse_memory(text: &str) -> Result<Option<usize>, String> {
+        let t = text.trim();
+        if t == "-1" {
+            return Ok(None);
+        }
+        let (digits, shift) = match t.chars().last() {
+            Some('K' | 'k') => (&t[..t.len() - 1], 10),
+            Some('M' | 'm') => (&t[..t.len() - 1], 20),
+            Some('G' | 'g') => (&t[..t.len() - 1], 30),
+            Some('T' | 't') => (&t[..t.len() - 1], 40),
+            _ => (t, 0),
+        };
+        let n: usize = digits.trim().parse().map_err(|_| format!("memory '{text}' is not a byte count (e.g. 64M)"))?;
+        n.checked_mul(1usize << shift).map(Some).ok_or_else(|| format!("memory '{text}' is too large"))
+    }
+}
+
+impl Model {
+    /// Sets `ncon_max`, `nefc_max` and `memory_limit` from `<size>` and the
+    /// rule of [`capacity`].
+    pub fn set_capacities(&mut self, size: &scene::SizeSettings) -> std::result::Result<(), String> {
+        use capacity::*;
+        let exact_con = self.collision.max_contacts();
+        self.ncon_max = match size.nconmax {
+            Some(n) if n >= 0 => n as usize,
+            _ => exact_con.min(NCON_FLOOR.max(NCON_PER_GEOM.saturating_mul(self.ngeom))),
+        };
+        let exact_rows = crate::constraint::max_rows(self);
+        let fixed = crate::constraint::fixed_rows(self);
+        self.nefc_max = match size.njmax {
+            Some(n) if n >= 0 => n as usize,
+            _ => {
+                let budget = fixed.max(EFC_J_BYTES / (8 * self.nv.max(1)));
+                exact_rows.min(fixed.saturating_add(MAX_ROWS_PER_CONTACT.saturating_mul(self.ncon_max))).min(budget)
+            }
+        };
+        self.memory_limit = match &size.memory {
+            Some(text) => parse_memory(text)?.unwrap_or(DEFAULT_MEMORY),
+            None => DEFAULT_MEMORY,
+        };
+        Ok(())
+    }
+
+    /// Bytes of one `Data` of this model ([`crate::Data::new`] allocates
+    /// this much, within a few hundred bytes of bookkeeping), for reporting
+    /// and for [`crate::Data::try_new`]'s check against `memory_limit`.
+    pub fn memory_per_world(&self) -> usize {
+        crate::data::buffer_bytes(self).iter().map(|(_, b)| b).sum()
+    }
+
+    /// Checks what a step cannot refuse itself: options set after the
+    /// model was built that mxt-sim does not simulate (the `implicit`
+    /// integrator, a non-positive timestep, fluid forces). The batch layer
+    /// and tools call it before stepping; [`crate::step`] on such a model
+    /// does not substitute anything silently: see [`crate::integrate::integrate`].
+    pub fn validate(&self) -> Result<()> {
+        let c = |what: &str| format!("model '{}': {what}", self.name);
+        if self.opt.integrator == Integrator::Implicit {
+            return Err(Error::invalid(
+                c("opt.integrator"),
+                "integrator 'implicit' is not supported by mxt-sim (use Euler, implicitfast or RK4)",
+            ));
+        }
+        if !(self.opt.timestep > 0.0 && self.opt.timestep.is_finite()) {
+            return Err(Error::invalid(c("opt.timestep"), format!("timestep must be positive, got {}", self.opt.timestep)));
+        }
+        if self.opt.density > 0.0 || self.opt.viscosity > 0.0 {
+            return Err(Error::invalid(
+                c("opt"),
+                format!("fluid forces (density {}, viscosity {}) are not supported by mxt-sim", self.opt.density, self.opt.viscosity),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// An error context naming the model.
+fn ctx(scene: &Scene, what: &str) -> String {
+    format!("model '{}': {what}", scene.model)
 }
 
 fn options(o: &scene::SimOptions) -> Options {
@@ -699,6 +911,167 @@ fn check_supported(scene: &Scene) -> Result<()> {
     }
     Ok(())
 }
+
+/// One entry of [`Model::FIELDS`] / [`Model::INT_FIELDS`]: a field's MuJoCo
+/// name, the size that counts its rows (`"nbody"`, `"ngeom"`, ...; see
+/// [`Model::count`]) and the numbers per row, so that
+/// `field(name).len() == count(rows) * width`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FieldInfo {
+    pub name: &'static str,
+    pub rows: &'static str,
+    pub width: usize,
+}
+
+impl Model {
+    /// The size called `rows` (`nq`, `nv`, `nu`, `nbody`, `njnt`, `ngeom`,
+    /// `nsite`, `nmocap`, `npair`, `nexclude`), as [`FieldInfo::rows`] names them.
+    pub fn count(&self, rows: &str) -> Option<usize> {
+        Some(match rows {
+            "nq" => self.nq,
+            "nv" => self.nv,
+            "nu" => self.nu,
+            "nbody" => self.nbody,
+            "njnt" => self.njnt,
+            "ngeom" => self.ngeom,
+            "nsite" => self.nsite,
+            "nmocap" => self.nmocap,
+            "npair" => self.npair,
+            "nexclude" => self.nexclude,
+            _ => return None,
+        })
+    }
+}
+
+/// One table of the model's `f64` arrays for [`Model::field`],
+/// [`Model::field_mut`] and [`Model::FIELDS`] (as `data_fields!` for `Data`).
+macro_rules! model_fields {
+    ($($name:ident: $rows:ident x $width:expr),* $(,)?) => {
+        impl Model {
+            /// The `f64` arrays [`Model::field`] knows, with their shapes.
+            pub const FIELDS: &'static [FieldInfo] = &[$(FieldInfo { name: stringify!($name), rows: stringify!($rows), width: $width }),*];
+
+            /// An `f64` array by its MuJoCo name.
+            pub fn field(&self, name: &str) -> Option<&[f64]> {
+                match name {
+                    $(stringify!($name) => Some(&self.$name),)*
+                    _ => None,
+                }
+            }
+
+            /// An `f64` array by its MuJoCo name, writable (edits take effect
+            /// at the next step; see the type's documentation for the
+            /// constants that need [`crate::setconst`]).
+            pub fn field_mut(&mut self, name: &str) -> Option<&mut [f64]> {
+                match name {
+                    $(stringify!($name) => Some(&mut self.$name),)*
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+model_fields!(
+    body_pos: nbody x 3,
+    body_quat: nbody x 4,
+    body_ipos: nbody x 3,
+    body_iquat: nbody x 4,
+    body_mass: nbody x 1,
+    body_subtreemass: nbody x 1,
+    body_inertia: nbody x 3,
+    body_invweight0: nbody x 2,
+    jnt_pos: njnt x 3,
+    jnt_axis: njnt x 3,
+    jnt_stiffness: njnt x 1,
+    jnt_range: njnt x 2,
+    jnt_margin: njnt x 1,
+    jnt_solref: njnt x 2,
+    jnt_solimp: njnt x 5,
+    dof_armature: nv x 1,
+    dof_damping: nv x 1,
+    dof_frictionloss: nv x 1,
+    dof_solref: nv x 2,
+    dof_solimp: nv x 5,
+    dof_invweight0: nv x 1,
+    geom_pos: ngeom x 3,
+    geom_quat: ngeom x 4,
+    geom_size: ngeom x 3,
+    geom_friction: ngeom x 3,
+    geom_solref: ngeom x 2,
+    geom_solimp: ngeom x 5,
+    geom_margin: ngeom x 1,
+    geom_gap: ngeom x 1,
+    geom_solmix: ngeom x 1,
+    geom_rbound: ngeom x 1,
+    site_pos: nsite x 3,
+    site_quat: nsite x 4,
+    actuator_gear: nu x 6,
+    actuator_dynprm: nu x 10,
+    actuator_gainprm: nu x 10,
+    actuator_biasprm: nu x 10,
+    actuator_ctrlrange: nu x 2,
+    actuator_forcerange: nu x 2,
+    qpos0: nq x 1,
+    qpos_spring: nq x 1,
+    pair_friction: npair x 5,
+    pair_solref: npair x 2,
+    pair_solreffriction: npair x 2,
+    pair_solimp: npair x 5,
+    pair_margin: npair x 1,
+    pair_gap: npair x 1,
+);
+
+/// The table of the model's integer arrays ([`Model::INT_FIELDS`],
+/// [`Model::int_field`]); their element types differ (`usize`, `i32`,
+/// `u32`), so they are read as `i64` copies.
+macro_rules! model_int_fields {
+    ($($name:ident: $rows:ident x $width:expr),* $(,)?) => {
+        impl Model {
+            /// The integer arrays [`Model::int_field`] knows, with their shapes.
+            pub const INT_FIELDS: &'static [FieldInfo] = &[$(FieldInfo { name: stringify!($name), rows: stringify!($rows), width: $width }),*];
+
+            /// An integer array by its MuJoCo name, as `i64`s.
+            pub fn int_field(&self, name: &str) -> Option<Vec<i64>> {
+                match name {
+                    $(stringify!($name) => Some(self.$name.iter().map(|&x| x as i64).collect()),)*
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+model_int_fields!(
+    body_parentid: nbody x 1,
+    body_rootid: nbody x 1,
+    body_weldid: nbody x 1,
+    body_mocapid: nbody x 1,
+    body_jntnum: nbody x 1,
+    body_jntadr: nbody x 1,
+    body_dofnum: nbody x 1,
+    body_dofadr: nbody x 1,
+    body_geomnum: nbody x 1,
+    body_geomadr: nbody x 1,
+    jnt_qposadr: njnt x 1,
+    jnt_dofadr: njnt x 1,
+    jnt_bodyid: njnt x 1,
+    dof_bodyid: nv x 1,
+    dof_jntid: nv x 1,
+    dof_parentid: nv x 1,
+    dof_Madr: nv x 1,
+    geom_bodyid: ngeom x 1,
+    geom_contype: ngeom x 1,
+    geom_conaffinity: ngeom x 1,
+    geom_condim: ngeom x 1,
+    geom_priority: ngeom x 1,
+    site_bodyid: nsite x 1,
+    actuator_trnid: nu x 1,
+    pair_geom1: npair x 1,
+    pair_geom2: npair x 1,
+    pair_dim: npair x 1,
+    exclude_signature: nexclude x 1,
+);
 
 #[cfg(test)]
 mod tests {

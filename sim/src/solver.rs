@@ -132,9 +132,44 @@ impl Default for Workspace {
     }
 }
 
+/// Sizes of a [`Workspace`]'s large buffers for a solver: Newton keeps a
+/// dense nv x nv Hessian, the rows' sparsity patterns (nefc x nv) and the
+/// cones' `H J'` (nefc x nv); PGS keeps `M^-1 J'` (nefc x nv); CG none.
+fn dense_sizes(nefc: usize, nv: usize, solver: Solver) -> (usize, usize, usize) {
+    match solver {
+        Solver::Newton => (nv * nv, nefc * nv, nefc * nv),
+        Solver::PGS => (0, 0, nefc * nv),
+        Solver::CG => (0, 0, 0),
+    }
+}
+
 impl Workspace {
-    /// Buffers for `nefc` rows, `nv` dofs and `nm` entries of `qM`.
+    /// Buffers for `nefc` rows, `nv` dofs and `nm` entries of `qM`, for any solver.
     pub fn new(nefc: usize, nv: usize, nm: usize) -> Self {
+        Self::for_solver(nefc, nv, nm, Solver::Newton)
+    }
+
+    /// The buffers [`Workspace::for_solver`] allocates, by name, in bytes.
+    pub fn buffer_bytes(nefc: usize, nv: usize, nm: usize, solver: Solver) -> Vec<(&'static str, usize)> {
+        use std::mem::size_of;
+        let (h, pat, minv_jt) = dense_sizes(nefc, nv, solver);
+        let f = size_of::<f64>();
+        vec![
+            ("solver_ws.h (Newton's dense nv x nv Hessian)", h * f),
+            ("solver_ws.pat (Newton's row patterns, nefc_max x nv)", pat * size_of::<usize>()),
+            ("solver_ws.minv_jt (nefc_max x nv)", minv_jt * f),
+            ("solver_ws rows and vectors", nefc * (6 * f + 2 * size_of::<ConstraintState>() + size_of::<usize>() + 1) + nv * (11 * f + size_of::<usize>()) + nm * f),
+        ]
+    }
+
+    /// Buffers for `nefc` rows, `nv` dofs and `nm` entries of `qM`, with
+    /// the dense scratch only `solver` needs (see `dense_sizes`); a later
+    /// solve with another solver grows them once.
+    pub fn for_solver(nefc: usize, nv: usize, nm: usize, solver: Solver) -> Self {
+        Self::with_sizes(nefc, nv, nm, dense_sizes(nefc, nv, solver))
+    }
+
+    fn with_sizes(nefc: usize, nv: usize, nm: usize, (h, pat, minv_jt): (usize, usize, usize)) -> Self {
         Self {
             nefc,
             nv,
@@ -152,15 +187,15 @@ impl Workspace {
             grad_prev: vec![0.0; nv],
             mgrad_prev: vec![0.0; nv],
             qacc: vec![0.0; nv],
-            h: vec![0.0; nv * nv],
+            h: vec![0.0; h],
             hs: vec![0.0; nm],
             hs_dinv: vec![0.0; nv],
             h_sparse: false,
-            pat: vec![0; nefc * nv],
+            pat: vec![0; pat],
             pat_len: vec![0; nefc],
             pat_chain: vec![false; nefc],
             nz: vec![0; nv],
-            minv_jt: vec![0.0; nefc * nv],
+            minv_jt: vec![0.0; minv_jt],
             adiag: vec![0.0; nefc],
             b: vec![0.0; nefc],
             blk: [0.0; 36],
@@ -168,11 +203,19 @@ impl Workspace {
         }
     }
 
-    /// Grows the buffers when the rows' capacity exceeds them (only when a
-    /// caller replaced `Data::efc` with a larger one; never in a normal step).
-    fn ensure(&mut self, nefc: usize, nv: usize) {
-        if nefc > self.nefc || nv != self.nv {
-            *self = Workspace::new(nefc.max(self.nefc), nv, self.hs.len());
+    /// Grows the buffers when the rows' capacity exceeds them or `solver`
+    /// needs scratch they lack (only when a caller replaced `Data::efc`
+    /// with a larger one or changed `opt.solver` after making the `Data`;
+    /// never in a normal step). Scratch an earlier solver needed is kept,
+    /// so switching back does not grow them again.
+    fn ensure(&mut self, nefc: usize, nv: usize, solver: Solver) {
+        let n = nefc.max(self.nefc);
+        let (h, pat, minv_jt) = dense_sizes(n, nv, solver);
+        if nefc > self.nefc || nv != self.nv || self.h.len() < h || self.pat.len() < pat || self.minv_jt.len() < minv_jt {
+            let (fh, fpat, fminv) = dense_sizes(n, nv, Solver::Newton);
+            let keep = |had: usize, need: usize, full: usize| if had > 0 && nv == self.nv { full } else { need };
+            let sizes = (keep(self.h.len(), h, fh), keep(self.pat.len(), pat, fpat), keep(self.minv_jt.len(), minv_jt, fminv));
+            *self = Workspace::with_sizes(n, nv, self.hs.len(), sizes);
         }
     }
 }
@@ -387,8 +430,8 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `1 / (meaninertia * max(1, nv))`: MuJoCo's scale of improvement and gradient.
-fn cost_scale(m: &Model, d: &Data) -> f64 {
-    1.0 / (d.stat_meaninertia.max(MINVAL) * (m.nv.max(1) as f64))
+fn cost_scale(m: &Model) -> f64 {
+    1.0 / (m.stat_meaninertia.max(MINVAL) * (m.nv.max(1) as f64))
 }
 
 /// The Gauss term `0.5 (qacc - qacc_smooth)' (M qacc - qfrc_smooth)` given `ma = M qacc`.
@@ -456,7 +499,7 @@ pub fn solve(m: &Model, d: &mut Data) {
         return;
     }
     let mut ws = std::mem::take(&mut d.solver_ws);
-    ws.ensure(d.efc.capacity.max(nefc), nv);
+    ws.ensure(d.efc.capacity.max(nefc), nv, m.opt.solver);
     let mut stats = std::mem::take(&mut d.solver_stats);
     let warm = !m.disabled(disable::WARMSTART);
     let mut qacc = std::mem::take(&mut d.qacc);

@@ -71,6 +71,7 @@ _CANDIDATES = [
     "mj_sensorPos", "mj_sensorVel", "mj_sensorAcc", "mj_energyPos", "mj_energyVel",
     "mj_checkPos", "mj_checkVel", "mj_checkAcc",
     "mj_invPosition", "mj_invVelocity", "mj_invConstraint",
+    "mj_setConst",
 ]
 FUNCTIONS = [f for f in _CANDIDATES if hasattr(mujoco, f)]
 

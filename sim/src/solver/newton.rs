@@ -17,7 +17,7 @@ use crate::spatial::MINVAL;
 pub(super) fn solve_primal(m: &Model, d: &Data, ws: &mut Workspace, stats: &mut SolverStats, qacc: &mut [f64], warm: bool, newton: bool) {
     let rows = Rows::new(d);
     let nv = m.nv;
-    let scale = cost_scale(m, d);
+    let scale = cost_scale(m);
     let tol = m.opt.tolerance;
 
     // Start: the warm start when it is no worse than qacc_smooth (whose Gauss term is 0).

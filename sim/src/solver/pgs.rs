@@ -15,7 +15,7 @@ pub(super) fn solve_dual(m: &Model, d: &Data, ws: &mut Workspace, stats: &mut So
     let rows = Rows::new(d);
     let (n, nv) = (rows.nefc, m.nv);
     let efc = rows.efc;
-    let scale = cost_scale(m, d);
+    let scale = cost_scale(m);
 
     for i in 0..n {
         let dst = &mut ws.minv_jt[i * nv..(i + 1) * nv];
