@@ -707,7 +707,9 @@ impl CollisionModel {
         }
         let refs = SceneRefs::resolve(scene)?;
         let pairs = refs.pairs.iter().zip(&scene.pairs).map(|(&geom, p)| ExplicitPair { geom, params: scene_pair_params(p) }).collect();
-        Self::build(&bodies, geoms, &refs.excludes, pairs, scene.option.flags.filterparent, refuse_convex, &|g| SceneRefs::geom_label_of(scene, g))
+        Self::build(&bodies, geoms, &refs.excludes, pairs, scene.option.flags.filterparent, refuse_convex, &|g| {
+            SceneRefs::geom_label_of(scene, g)
+        })
     }
 
     /// The candidate pairs, explicit pairs first, then the others in geom order.

@@ -294,10 +294,7 @@ impl Model {
         }
         let nq: usize = scene.joints().map(|(_, j)| j.kind.nq()).sum();
         if c.qpos0.len() != nq {
-            return Err(Error::invalid(
-                ctx(scene, "compiled"),
-                format!("qpos0 has {} numbers, the joints need {nq}", c.qpos0.len()),
-            ));
+            return Err(Error::invalid(ctx(scene, "compiled"), format!("qpos0 has {} numbers, the joints need {nq}", c.qpos0.len())));
         }
         let mut m = Model {
             name: scene.model.clone(),
@@ -566,8 +563,7 @@ impl Model {
 
     fn build_collision_named(&mut self, refuse_convex: bool, label: &dyn Fn(usize) -> String) -> Result<()> {
         let movable: Vec<bool> = (0..self.nbody).map(|b| self.body_jntnum[self.body_weldid[b]] > 0).collect();
-        let excludes: Vec<[usize; 2]> =
-            self.exclude_signature.iter().map(|&s| [(s >> 16) as usize, (s & 0xffff) as usize]).collect();
+        let excludes: Vec<[usize; 2]> = self.exclude_signature.iter().map(|&s| [(s >> 16) as usize, (s & 0xffff) as usize]).collect();
         let pairs: Vec<[usize; 2]> = self.pair_geom1.iter().zip(&self.pair_geom2).map(|(&a, &b)| [a, b]).collect();
         let bodies = crate::collision::TableBodies { parentid: &self.body_parentid, weldid: &self.body_weldid, movable: &movable };
         let filterparent = !self.disabled(disable::FILTERPARENT);

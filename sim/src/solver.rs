@@ -158,7 +158,10 @@ impl Workspace {
             ("solver_ws.h (Newton's dense nv x nv Hessian)", h * f),
             ("solver_ws.pat (Newton's row patterns, nefc_max x nv)", pat * size_of::<usize>()),
             ("solver_ws.minv_jt (nefc_max x nv)", minv_jt * f),
-            ("solver_ws rows and vectors", nefc * (6 * f + 2 * size_of::<ConstraintState>() + size_of::<usize>() + 1) + nv * (11 * f + size_of::<usize>()) + nm * f),
+            (
+                "solver_ws rows and vectors",
+                nefc * (6 * f + 2 * size_of::<ConstraintState>() + size_of::<usize>() + 1) + nv * (11 * f + size_of::<usize>()) + nm * f,
+            ),
         ]
     }
 
