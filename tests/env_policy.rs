@@ -24,7 +24,7 @@ fn env_observations_feed_the_policy_batching() {
     }
     let configs = ["mtg_v2_base_m", "mtg_v1_base_jv_rp_rr_m", "amorpheus"];
     for (k, name) in pick.values().enumerate() {
-        let scene = mxt_unimal::env_scene_in(&catalogue, name, Ok(dir.as_path())).unwrap();
+        let scene = mxt_unimal::EnvResolver::new(catalogue.clone(), Ok(dir.clone())).scene(name).unwrap();
         let cfg = EnvConfig { obs: configs[k % 3].to_string(), history: 1 + k % 3, frame_skip: 0 };
         let mut env = Env::new(&scene, &cfg).unwrap();
         env.reset(k as u64);

@@ -18,7 +18,7 @@ fn unimal_dir() -> PathBuf {
 
 fn scene(catalogue: &Catalogue, name: &str) -> mxt_compiler::scene::Scene {
     let dir = unimal_dir();
-    mxt_unimal::env_scene_in(catalogue, name, Ok(dir.as_path())).unwrap_or_else(|e| panic!("{name}: {e}"))
+    mxt_unimal::EnvResolver::new(catalogue.clone(), Ok(dir)).scene(name).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
 #[test]

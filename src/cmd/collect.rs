@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 
 use anyhow::bail;
-use mxt_compiler::catalogue::Catalogue;
+use mxt_unimal::EnvResolver;
 
 use crate::pipeline::collect::{collect_all, CollectOptions};
 use crate::pipeline::preset::ObsSpec;
@@ -53,21 +53,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.episode_length == Some(0) {
         bail!("--episode-length must be positive");
     }
-    let catalogue = Catalogue::load()?;
-    let names: Vec<String> = match &args.division {
-        Some(d) => catalogue.division(d)?.into_iter().map(String::from).collect(),
-        None => {
-            for n in &args.envs {
-                catalogue.entry(n)?;
-            }
-            args.envs.clone()
-        }
-    };
+    let envs = EnvResolver::load()?;
+    let names = envs.names(args.division.as_deref(), &args.envs)?;
     let mut obs = args.obs.iter().map(|o| ObsSpec::parse(o)).collect::<anyhow::Result<Vec<_>>>()?;
     obs.sort();
     obs.dedup();
-    let unimals = mxt_unimal::unimal_dir().map_err(|e| e.to_string());
-    let scenes = names.iter().map(|n| super::compile::env_scene(&catalogue, n, &unimals)).collect::<anyhow::Result<Vec<_>>>()?;
+    let scenes = envs.scenes(&names)?;
     let opts = CollectOptions { transitions: args.transitions, obs, seed: args.seed, episode_length: args.episode_length };
     let bar =
         if args.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(args.transitions * scenes.len() as u64) };

@@ -3,7 +3,7 @@
 //! Writes `DIR/ENV.xml` (MJCF), `DIR/ENV.urdf` (the agent) and
 //! `DIR/ENV.mtg.json` (the morphology-task graph) per environment, each file
 //! atomically and with deterministic bytes, then one summary line.
-//! Scenes come from `mxt_unimal::env_scene_in`: procedural environments are
+//! Scenes come from `mxt_unimal::EnvResolver`: procedural environments are
 //! composed by `compose::compile_env_in`, unimal ones by crate mxt-unimal from the unimal directory (`$MXT_UNIMAL_DIR`, else
 //! `../shared/fixtures/unimals`; docs/unimal.md). `--all` means every catalogue
 //! environment when that directory exists; without it the unimal environments
@@ -13,9 +13,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use mxt_compiler::atomic::write_atomic;
-use mxt_compiler::catalogue::{Catalogue, Morphology};
-use mxt_compiler::scene::Scene;
+use mxt_compiler::catalogue::Morphology;
 use mxt_compiler::{mjcf, mtg, urdf};
+use mxt_unimal::EnvResolver;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -55,9 +55,7 @@ impl Summary {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let catalogue = Catalogue::load()?;
-    let unimals = mxt_unimal::unimal_dir().map_err(|e| e.to_string());
-    let summary = compile_envs(&catalogue, &args.envs, args.all, &args.out, &unimals)?;
+    let summary = compile_envs(&EnvResolver::load()?, &args.envs, args.all, &args.out)?;
     for (name, err) in &summary.failed {
         eprintln!("error: {name}: {err}");
     }
@@ -68,15 +66,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Where unimal MJCF files are read from (`mxt_unimal::unimal_dir`), or why there is none.
-pub type UnimalDir = Result<PathBuf, String>;
-
 /// Compiles `names` (or, with `all`, every catalogue environment, the unimal
-/// ones only when `unimals` is an existing directory) into `out`. Every name is
+/// ones only when the resolver has a unimal directory) into `out`. Every name is
 /// checked against the catalogue before anything is written; an unknown name is
 /// the catalogue's error (with suggestions).
-pub fn compile_envs(catalogue: &Catalogue, names: &[String], all: bool, out: &Path, unimals: &UnimalDir) -> anyhow::Result<Summary> {
-    let have_unimals = unimals.as_ref().is_ok_and(|d| d.is_dir());
+pub fn compile_envs(envs: &EnvResolver, names: &[String], all: bool, out: &Path) -> anyhow::Result<Summary> {
+    let catalogue = envs.catalogue();
+    let have_unimals = envs.unimal_dir().is_some();
     let mut summary = Summary::default();
     let selected: Vec<String> = match (all, names.is_empty()) {
         (true, false) => bail!("give environment names or --all, not both"),
@@ -100,7 +96,7 @@ pub fn compile_envs(catalogue: &Catalogue, names: &[String], all: bool, out: &Pa
         }
     };
     for name in selected {
-        match compile_one(catalogue, &name, out, unimals) {
+        match compile_one(envs, &name, out) {
             Ok(()) => summary.compiled.push(name),
             Err(e) => summary.failed.push((name, format!("{e:#}"))),
         }
@@ -108,15 +104,9 @@ pub fn compile_envs(catalogue: &Catalogue, names: &[String], all: bool, out: &Pa
     Ok(summary)
 }
 
-/// The scene of a catalogue environment: procedural ones from their blueprint,
-/// unimal ones from their MJCF in the unimal directory (`mxt_unimal::env_scene_in`).
-pub fn env_scene(catalogue: &Catalogue, name: &str, unimals: &UnimalDir) -> anyhow::Result<Scene> {
-    Ok(mxt_unimal::env_scene_in(catalogue, name, unimals.as_deref().map_err(String::as_str))?)
-}
-
 /// The three files of one environment.
-fn compile_one(catalogue: &Catalogue, name: &str, out: &Path, unimals: &UnimalDir) -> anyhow::Result<()> {
-    let scene = env_scene(catalogue, name, unimals)?;
+fn compile_one(envs: &EnvResolver, name: &str, out: &Path) -> anyhow::Result<()> {
+    let scene = envs.scene(name)?;
     let xml = mjcf::write_mjcf(&scene);
     let urdf = urdf::write_urdf(&scene)?;
     let graph = mtg::build_mtg(&scene)?.to_json();
@@ -131,6 +121,7 @@ fn compile_one(catalogue: &Catalogue, name: &str, out: &Path, unimals: &UnimalDi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mxt_compiler::catalogue::Catalogue;
     use mxt_compiler::compose;
 
     fn tmp(tag: &str) -> PathBuf {
@@ -143,8 +134,8 @@ mod tests {
         v.iter().map(|s| s.to_string()).collect()
     }
 
-    fn no_unimals() -> UnimalDir {
-        Err("no unimal directory in this test".into())
+    fn no_unimals() -> EnvResolver {
+        EnvResolver::new(Catalogue::load().unwrap(), Err("no unimal directory in this test".into()))
     }
 
     #[test]
@@ -152,10 +143,10 @@ mod tests {
         let catalogue = Catalogue::load().unwrap();
         let envs = names(&["ant_reach_3", "claw_push_2"]);
         let (a, b) = (tmp("a"), tmp("b"));
-        let s = compile_envs(&catalogue, &envs, false, &a, &no_unimals()).unwrap();
+        let s = compile_envs(&no_unimals(), &envs, false, &a).unwrap();
         assert_eq!(s.compiled, envs);
         assert!(s.failed.is_empty());
-        compile_envs(&catalogue, &envs, false, &b, &no_unimals()).unwrap();
+        compile_envs(&no_unimals(), &envs, false, &b).unwrap();
         for env in &envs {
             for ext in ["xml", "urdf", "mtg.json"] {
                 let f = format!("{env}.{ext}");
@@ -180,9 +171,8 @@ mod tests {
 
     #[test]
     fn unknown_names_fail_before_anything_is_written() {
-        let catalogue = Catalogue::load().unwrap();
         let out = tmp("unknown");
-        let err = compile_envs(&catalogue, &names(&["ant_reach_3", "ant_reech_3"]), false, &out, &no_unimals()).unwrap_err().to_string();
+        let err = compile_envs(&no_unimals(), &names(&["ant_reach_3", "ant_reech_3"]), false, &out).unwrap_err().to_string();
         assert!(err.contains("unknown environment 'ant_reech_3'") && err.contains("ant_reach_3"), "{err}");
         assert!(!out.exists(), "nothing written");
     }
@@ -193,14 +183,14 @@ mod tests {
         let unimal =
             catalogue.entries().iter().find(|e| matches!(e.spec.morphology, Morphology::Unimal { .. })).unwrap().name().to_string();
         let out = tmp("unimal");
-        let s = compile_envs(&catalogue, std::slice::from_ref(&unimal), false, &out, &no_unimals()).unwrap();
+        let s = compile_envs(&no_unimals(), std::slice::from_ref(&unimal), false, &out).unwrap();
         assert!(s.compiled.is_empty());
         assert_eq!(s.failed.len(), 1);
         assert!(s.failed[0].1.contains(&unimal) && s.failed[0].1.contains("no unimal directory"), "{:?}", s.failed);
         assert!(s.line(&out).ends_with("; 1 failed"));
-        let none = compile_envs(&catalogue, &[], false, &out, &no_unimals()).unwrap_err().to_string();
+        let none = compile_envs(&no_unimals(), &[], false, &out).unwrap_err().to_string();
         assert!(none.contains("--all"), "{none}");
-        let both = compile_envs(&catalogue, &[unimal], true, &out, &no_unimals()).unwrap_err().to_string();
+        let both = compile_envs(&no_unimals(), &[unimal], true, &out).unwrap_err().to_string();
         assert!(both.contains("not both"), "{both}");
         let _ = std::fs::remove_dir_all(out);
     }
@@ -211,7 +201,7 @@ mod tests {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures/unimals");
         let envs = names(&["unimal_reach_handsup_5506-3-10-01-14-19-06", "ant_reach_3"]);
         let out = tmp("unimal-ok");
-        let s = compile_envs(&catalogue, &envs, false, &out, &Ok(dir.clone())).unwrap();
+        let s = compile_envs(&EnvResolver::new(catalogue.clone(), Ok(dir.clone())), &envs, false, &out).unwrap();
         assert_eq!(s.compiled, envs, "{:?}", s.failed);
         let scene = mxt_unimal::compile_unimal_env_in(&envs[0], &dir).unwrap();
         let xml = std::fs::read_to_string(out.join(format!("{}.xml", envs[0]))).unwrap();

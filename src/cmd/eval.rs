@@ -13,10 +13,10 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
-use mxt_compiler::catalogue::Catalogue;
 use mxt_env::eval::{self, DivisionEval};
 use mxt_env::{Env, EnvConfig};
 use mxt_sim::rng::Rng;
+use mxt_unimal::EnvResolver;
 
 use crate::pipeline::evaluate::Policy;
 
@@ -53,16 +53,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let catalogue = Catalogue::load()?;
-    let (name, names): (String, Vec<String>) = match &args.division {
-        Some(d) => (d.clone(), catalogue.division(d)?.into_iter().map(String::from).collect()),
-        None => {
-            for n in &args.envs {
-                catalogue.entry(n)?;
-            }
-            ("(given environments)".to_string(), args.envs.clone())
-        }
-    };
+    let resolver = EnvResolver::load()?;
+    let names = resolver.names(args.division.as_deref(), &args.envs)?;
+    let name = args.division.clone().unwrap_or_else(|| "(given environments)".to_string());
     let mut policy = match args.policy.as_str() {
         "zero" => Policy::Zero,
         "random" => Policy::Random(Rng::new(args.seed)),
@@ -74,10 +67,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let cfg = policy.env_config(&EnvConfig { obs: args.obs.clone(), ..EnvConfig::default() });
-    let unimals = mxt_unimal::unimal_dir().map_err(|e| e.to_string());
     let mut envs = Vec::with_capacity(names.len());
     for n in &names {
-        let scene = mxt_unimal::env_scene_in(&catalogue, n, unimals.as_deref().map_err(String::as_str))?;
+        let scene = resolver.scene(n)?;
         let mut env = Env::new(&scene, &cfg).with_context(|| format!("building environment {n}"))?;
         if let Some(len) = args.episode_length {
             env.set_episode_length(len);

@@ -6,13 +6,13 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use mxt_compiler::catalogue::Catalogue;
 use mxt_env::{episode_seed, Env, EnvConfig};
 use mxt_policy::graph::EnvGraph;
 use mxt_policy::infer::Inference;
 use mxt_policy::Cpu;
 use mxt_record::{env_goals, EnvInfo, ObsEncoding, Outcome, RecordOptions, Recorder, RecordingInfo};
 use mxt_sim::rng::Rng;
+use mxt_unimal::EnvResolver;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -98,11 +98,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => (args.obs.clone().unwrap_or_else(|| EnvConfig::default().obs), args.history.unwrap_or(1)),
     };
     let cfg = EnvConfig { obs, history, frame_skip: 0 };
-    let catalogue = Catalogue::load()?;
-    let unimals = mxt_unimal::unimal_dir().map_err(|e| e.to_string());
+    let resolver = EnvResolver::load()?;
     let mut envs = Vec::with_capacity(args.envs.len());
     for name in &args.envs {
-        let scene = mxt_unimal::env_scene_in(&catalogue, name, unimals.as_deref().map_err(String::as_str))?;
+        let scene = resolver.scene(name)?;
         let mut env = Env::new(&scene, &cfg).with_context(|| format!("environment '{name}'"))?;
         if let Some(n) = args.episode_length {
             env.set_episode_length(n);

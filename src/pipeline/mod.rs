@@ -21,12 +21,12 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use mxt_compiler::atomic::write_atomic;
-use mxt_compiler::catalogue::Catalogue;
 use mxt_compiler::scene::Scene;
 use mxt_env::eval::EnvEval;
 use mxt_env::{Env, EnvConfig};
 use mxt_policy::train::{RunSpec, TrainOptions};
 use mxt_policy::CpuTrain;
+use mxt_unimal::EnvResolver;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 use preset::{ObsSpec, Preset};
@@ -224,13 +224,12 @@ impl Run<'_> {
         }
     }
 
-    fn compile(&self, catalogue: &Catalogue) -> anyhow::Result<()> {
+    fn compile(&self, envs: &EnvResolver) -> anyhow::Result<()> {
         let marker = self.dir.marker("compile");
         if marker.is_file() {
             return Ok(());
         }
-        let unimals = mxt_unimal::unimal_dir().map_err(|e| e.to_string());
-        let s = crate::cmd::compile::compile_envs(catalogue, &self.names, false, &self.dir.compiled(), &unimals)?;
+        let s = crate::cmd::compile::compile_envs(envs, &self.names, false, &self.dir.compiled())?;
         if let Some((name, err)) = s.failed.first() {
             bail!("compiling {name}: {err}");
         }
@@ -453,19 +452,15 @@ pub fn run(preset: &Preset, opts: &RunOptions) -> anyhow::Result<Outcome> {
         }
         Err(e) => return Err(e).with_context(|| format!("reading {}", dir.preset().display())),
     }
-    let catalogue = Catalogue::load()?;
-    let names = preset.env_names(&catalogue)?;
-    let unimals = mxt_unimal::unimal_dir().map_err(|e| e.to_string());
-    let scenes = names
-        .iter()
-        .map(|n| crate::cmd::compile::env_scene(&catalogue, n, &unimals).with_context(|| format!("environment '{n}'")))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let envs = EnvResolver::load()?;
+    let names = preset.env_names(envs.catalogue())?;
+    let scenes = names.iter().map(|n| envs.scene(n).with_context(|| format!("environment '{n}'"))).collect::<anyhow::Result<Vec<_>>>()?;
     let r = Run { preset, dir, names, scenes, opts };
     let stop = |i: usize| opts.stop_after.as_deref() == Some(STAGES[i]);
     let stopped = |i: usize| Outcome { stopped_after: STAGES[i], table: None, report: None };
 
     r.say(0, &format!("{} environments into {}", r.names.len(), r.dir.compiled().display()));
-    r.compile(&catalogue)?;
+    r.compile(&envs)?;
     if stop(0) {
         return Ok(stopped(0));
     }

@@ -207,25 +207,75 @@ pub fn compose_unimal(spec: &EnvSpec, dir: &Path, tasks: &TaskSet) -> Result<Sce
     compose::compose_with(&agent, spec, tasks)
 }
 
-/// The full scene of any catalogue environment: procedural names are composed
-/// by `compose::compile_env_in`, unimal names from their MJCF in [`unimal_dir`].
-pub fn env_scene(name: &str) -> Result<Scene> {
-    let catalogue = Catalogue::load()?;
-    let dir = unimal_dir().map_err(|e| e.to_string());
-    env_scene_in(&catalogue, name, dir.as_deref().map_err(String::as_str))
+/// The one resolver of environment names, used by every command: a
+/// catalogue name becomes its full scene, procedural names from their
+/// blueprint (`compose::compile_env_in`), unimal names from their MJCF in the
+/// unimal directory ([`unimal_dir`]; its absence is reported only when a
+/// unimal environment is asked for).
+pub struct EnvResolver {
+    catalogue: Catalogue,
+    unimals: std::result::Result<PathBuf, String>,
 }
 
-/// [`env_scene`] with a loaded catalogue and a unimal directory, or the reason
-/// there is none (reported only when `name` is a unimal environment).
-pub fn env_scene_in(catalogue: &Catalogue, name: &str, unimals: std::result::Result<&Path, &str>) -> Result<Scene> {
-    let spec = &catalogue.entry(name)?.spec;
-    match &spec.morphology {
-        Morphology::Procedural(_) => compose::compile_env_in(catalogue, name),
-        Morphology::Unimal { .. } => {
-            let dir = unimals.map_err(|e| Error::invalid(format!("environment '{name}'"), e))?;
-            compose_unimal(spec, dir, catalogue.tasks())
+impl EnvResolver {
+    /// The built-in catalogue and the unimal directory.
+    pub fn load() -> Result<EnvResolver> {
+        Ok(EnvResolver::new(Catalogue::load()?, unimal_dir().map_err(|e| e.to_string())))
+    }
+
+    /// A resolver over `catalogue`, with unimals from `unimals` (or the
+    /// reason there are none).
+    pub fn new(catalogue: Catalogue, unimals: std::result::Result<PathBuf, String>) -> EnvResolver {
+        EnvResolver { catalogue, unimals }
+    }
+
+    /// The catalogue.
+    pub fn catalogue(&self) -> &Catalogue {
+        &self.catalogue
+    }
+
+    /// The unimal directory, when there is one.
+    pub fn unimal_dir(&self) -> Option<&Path> {
+        self.unimals.as_deref().ok().filter(|d| d.is_dir())
+    }
+
+    /// The environments of `division`, or else `names` checked against the
+    /// catalogue (an unknown name is the catalogue's error, with suggestions).
+    pub fn names(&self, division: Option<&str>, names: &[String]) -> Result<Vec<String>> {
+        match division {
+            Some(d) => Ok(self.catalogue.division(d)?.into_iter().map(String::from).collect()),
+            None => {
+                for n in names {
+                    self.catalogue.entry(n)?;
+                }
+                Ok(names.to_vec())
+            }
         }
     }
+
+    /// The scene of environment `name`; an error naming it when it is unknown
+    /// or cannot be built.
+    pub fn scene(&self, name: &str) -> Result<Scene> {
+        let spec = &self.catalogue.entry(name)?.spec;
+        match &spec.morphology {
+            Morphology::Procedural(_) => compose::compile_env_in(&self.catalogue, name),
+            Morphology::Unimal { .. } => {
+                let dir = self.unimals.as_deref().map_err(|e| Error::invalid(format!("environment '{name}'"), e.clone()))?;
+                compose_unimal(spec, dir, self.catalogue.tasks())
+            }
+        }
+    }
+
+    /// The scenes of `names`, in order; the first failure is the error.
+    pub fn scenes<S: AsRef<str>>(&self, names: &[S]) -> Result<Vec<Scene>> {
+        names.iter().map(|n| self.scene(n.as_ref())).collect()
+    }
+}
+
+/// The full scene of any catalogue environment ([`EnvResolver::scene`] of
+/// the built-in catalogue and unimal directory).
+pub fn env_scene(name: &str) -> Result<Scene> {
+    EnvResolver::load()?.scene(name)
 }
 
 #[cfg(test)]
