@@ -349,7 +349,13 @@ const RKMK_SIGN: f64 = 1.0;
 /// One step: `forward`, then the model's integrator (MuJoCo's `mj_step`).
 pub fn step(m: &Model, d: &mut Data) {
     forward(m, d);
-    // The next solve starts from this step's accelerations (MuJoCo's warm start).
+    finish_step(m, d);
+}
+
+/// The end of a step whose `forward` is done: the next solve's warm start
+/// from this step's accelerations, then the integrator (MuJoCo keeps the
+/// warm start in `mj_advance`). Shared by [`step`] and the checked batch step.
+pub fn finish_step(m: &Model, d: &mut Data) {
     d.qacc_warmstart.copy_from_slice(&d.qacc);
     integrate(m, d);
 }

@@ -29,7 +29,7 @@ use rayon::prelude::*;
 
 use crate::data::Data;
 use crate::forward::forward;
-use crate::integrate::integrate;
+use crate::integrate::finish_step;
 use crate::model::{disable, Model};
 
 /// MuJoCo's `mjMAXVAL`: larger magnitudes count as divergence.
@@ -346,7 +346,7 @@ fn step_world(m: &Model, d: &mut Data, world: usize, found: &mut Vec<Instability
         found.push(v);
         forward(m, d);
     }
-    integrate(m, d);
+    finish_step(m, d);
 }
 
 /// One step (`forward` + integrator) with MuJoCo's instability checks, for one
