@@ -52,7 +52,21 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    // Bad arguments end like every other error: `error:` and exit code 1
+    // (clap's own default is 2); `--help` and `--version` print and succeed.
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::FAILURE } else { ExitCode::SUCCESS };
+        }
+    };
+    // A panic is a bug in mxt, never an answer to bad input: say so.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        default_hook(info);
+        eprintln!("error: internal error in mxt (a bug: please report it with the command and its input files)");
+    }));
     let result = match cli.command {
         Command::Compile(args) => cmd::compile::run(args),
         Command::List(args) => cmd::list::run_list(args),

@@ -1,4 +1,4 @@
-//! `cargo run --release -p mxt-sim --example env_bench [BATCH] [STEPS]`: the
+//! `cargo run --release -p mxt-env --example env_bench [BATCH] [STEPS]`: the
 //! measurement of `mxt bench envs` without the CLI's dependencies (for
 //! machines where only this binary is copied): control steps per second of a
 //! VecEnv of mixed procedural environments, one thread and all threads.

@@ -1,5 +1,5 @@
-//! `forward` and `step` of the compiled `ant_reach_4` scene (contacts and
-//! limits off: mxt has no constraint stage yet), with MuJoCo timed on the same
+//! `forward` and `step` of the compiled `ant_reach_4` scene with contacts and
+//! limits off (the smooth dynamics alone), with MuJoCo timed on the same
 //! MJCF in the same run, through the oracle Python (`$MXT_ORACLE_PYTHON`, else
 //! `.venv/bin/python` at the repository root): `mujoco.rollout` for steps
 //! when it exists, a Python `mj_step` loop otherwise, and an `mj_forward` loop.
@@ -7,8 +7,7 @@
 //! the same number of calls); criterion's own report comes first.
 //!
 //! Criterion also times `step` of the contact scenes (ant, centipede and claw
-//! with the scene's own flags: contacts and limits as compiled, so they are
-//! part of the step as soon as `mxt_sim::step` simulates them) and a
+//! with the scene's own flags: contacts and limits as compiled) and a
 //! [`CpuPhysics`] batch of 32 ant environments on 1 and 2 rayon threads.
 
 use std::path::PathBuf;

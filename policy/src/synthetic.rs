@@ -2,10 +2,11 @@
 //! dataset"): random simulator-like states of compiled environments, observed
 //! through `Mtg::observe`, labelled by a fixed per-row linear controller.
 //!
-//! It stands in for expert datasets until the environment runtime exists: it
-//! exercises every observation column, the real row structure (multi-dof
-//! nodes, goal rows, action masks) and several morphologies at once, and its
-//! targets are a known function, so a trainer that works must fit it.
+//! It needs no experts (the tests, `mxt policy-parity` and `mxt bench policy`
+//! use it): it exercises every observation column, the real row structure
+//! (multi-dof nodes, goal rows, action masks) and several morphologies at
+//! once, and its targets are a known function, so a trainer that works must
+//! fit it.
 
 use mxt_compiler::compose::compile_env;
 use mxt_compiler::math;
