@@ -123,10 +123,18 @@ fn models(dir: &Path) -> Vec<(String, PathBuf)> {
     out.push(("timestep nan".into(), GOOD.replace("<worldbody>", "<option timestep=\"nan\"/><worldbody>")));
     out.push(("dangling joint".into(), GOOD.replace("joint=\"hip\"", "joint=\"knee\"")));
     out.push(("dangling class".into(), GOOD.replace("<geom type=\"sphere\"", "<geom class=\"nope\" type=\"sphere\"")));
-    out.push(("dangling exclude".into(), GOOD.replace("</worldbody>", "</worldbody><contact><exclude body1=\"torso\" body2=\"arm\"/></contact>")));
-    out.push(("dangling pair".into(), GOOD.replace("</worldbody>", "</worldbody><contact><pair geom1=\"floor\" geom2=\"nope\"/></contact>")));
+    out.push((
+        "dangling exclude".into(),
+        GOOD.replace("</worldbody>", "</worldbody><contact><exclude body1=\"torso\" body2=\"arm\"/></contact>"),
+    ));
+    out.push((
+        "dangling pair".into(),
+        GOOD.replace("</worldbody>", "</worldbody><contact><pair geom1=\"floor\" geom2=\"nope\"/></contact>"),
+    ));
     out.push(("dangling mesh".into(), GOOD.replace("type=\"sphere\" size=\"0.2\"", "type=\"mesh\" mesh=\"nope\"")));
-    for size in ["nconmax=\"-5\"", "njmax=\"1e30\"", "memory=\"999999T\"", "memory=\"-1\"", "nconmax=\"abc\"", "njmax=\"99999999999999999999\""] {
+    for size in
+        ["nconmax=\"-5\"", "njmax=\"1e30\"", "memory=\"999999T\"", "memory=\"-1\"", "nconmax=\"abc\"", "njmax=\"99999999999999999999\""]
+    {
         out.push((format!("<size {size}>"), GOOD.replace("<worldbody>", &format!("<size {size}/><worldbody>"))));
     }
     out.push(("duplicate names".into(), GOOD.replace("name=\"leg\"", "name=\"torso\"")));

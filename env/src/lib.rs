@@ -674,7 +674,8 @@ impl Env {
     /// says, reset with seed 0.
     pub fn new(scene: &Scene, cfg: &EnvConfig) -> Result<Env> {
         let task = EnvTask::new(scene, cfg)?;
-        let physics = CpuPhysics::new(task.model.clone(), 1);
+        let physics =
+            CpuPhysics::new(task.model.clone(), 1).map_err(|e| Error::invalid(format!("environment '{}'", scene.model), e.to_string()))?;
         let mut env = Env { task, physics };
         env.reset(0);
         Ok(env)

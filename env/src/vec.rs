@@ -113,7 +113,8 @@ impl VecEnv {
     /// As [`VecEnv::from_envs`], from the task sides (e.g. another
     /// `VecEnv`'s [`VecEnv::envs`]).
     pub fn from_tasks(envs: Vec<EnvTask>, seed: u64) -> Result<VecEnv> {
-        let physics = CpuPhysics::from_models(envs.iter().map(|e| e.model_arc().clone()).collect());
+        let physics = CpuPhysics::from_models(envs.iter().map(|e| e.model_arc().clone()).collect())
+            .map_err(|e| Error::invalid("vec env", e.to_string()))?;
         VecEnv::with_physics(envs, Box::new(physics), seed)
     }
 

@@ -95,7 +95,7 @@ fn batch_benches(c: &mut Criterion, m: &Model) {
     const N: usize = 32;
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("rayon pool");
-        let mut b = CpuPhysics::new(std::sync::Arc::new(m.clone()), N);
+        let mut b = CpuPhysics::new(std::sync::Arc::new(m.clone()), N).expect("batch");
         let d0 = start(m);
         for d in b.data_mut() {
             d.clone_from(&d0);

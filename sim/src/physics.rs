@@ -27,7 +27,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::data::Data;
+use crate::data::{Data, DataError};
 use crate::forward::forward;
 use crate::integrate::finish_step;
 use crate::model::{disable, Model};
@@ -381,17 +381,19 @@ pub struct CpuPhysics {
 }
 
 impl CpuPhysics {
-    /// `n` worlds of one model, each at the model's reference state.
-    pub fn new(m: Arc<Model>, n: usize) -> CpuPhysics {
+    /// `n` worlds of one model, each at the model's reference state; an
+    /// error naming the largest buffer when one world's `Data` is over the
+    /// model's memory limit (`Data::try_new`).
+    pub fn new(m: Arc<Model>, n: usize) -> Result<CpuPhysics, DataError> {
         CpuPhysics::from_models(vec![m; n])
     }
 
     /// One world per model (models may repeat, and differ: mixed batches).
-    pub fn from_models(models: Vec<Arc<Model>>) -> CpuPhysics {
-        let data = models.iter().map(|m| Data::new(m)).collect();
+    pub fn from_models(models: Vec<Arc<Model>>) -> Result<CpuPhysics, DataError> {
+        let data = models.iter().map(|m| Data::try_new(m)).collect::<Result<Vec<_>, _>>()?;
         let layout = Layout::of_models(models.iter().map(|m| &**m));
         let n = models.len();
-        CpuPhysics { models, data, layout, found: vec![Vec::new(); n], warnings: Vec::new(), chunk: 0 }
+        Ok(CpuPhysics { models, data, layout, found: vec![Vec::new(); n], warnings: Vec::new(), chunk: 0 })
     }
 
     /// The shared model of world `w`.
@@ -595,7 +597,7 @@ mod tests {
     #[test]
     fn nan_in_qvel_is_reported_with_env_and_field_and_reset() {
         let m = Arc::new(model());
-        let mut b = CpuPhysics::new(m.clone(), 4);
+        let mut b = CpuPhysics::new(m.clone(), 4).expect("batch");
         b.step(3);
         assert!(b.warnings().is_empty());
         let t = b.data()[2].time;
@@ -655,7 +657,7 @@ mod tests {
         }
         for (threads, chunk) in [(1, 0), (2, 0), (2, 1), (3, 5)] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
-            let mut b = CpuPhysics::new(Arc::new(m.clone()), 7);
+            let mut b = CpuPhysics::new(Arc::new(m.clone()), 7).expect("batch");
             b.set_chunk(chunk);
             start(&mut b);
             pool.install(|| {
@@ -681,7 +683,7 @@ mod tests {
         s.option.flags.contact = false;
         let ball = Model::from_scene(&s).expect("model");
         let (a, ball) = (Arc::new(a), Arc::new(ball));
-        let mut batch = CpuPhysics::from_models(vec![a.clone(), ball.clone(), a.clone()]);
+        let mut batch = CpuPhysics::from_models(vec![a.clone(), ball.clone(), a.clone()]).expect("batch");
         assert!(batch.step(10).is_empty());
         assert_eq!(batch.data()[1].qpos.len(), 7);
         assert_eq!(batch.data()[0].qpos.len(), a.nq);
@@ -700,7 +702,7 @@ mod tests {
         s.option.flags.contact = false;
         let ball = Arc::new(Model::from_scene(&s).expect("model"));
         let models = vec![a.clone(), ball.clone(), a.clone()];
-        let mut p = CpuPhysics::from_models(models.clone());
+        let mut p = CpuPhysics::from_models(models.clone()).expect("batch");
         let layout = p.layout().clone();
         assert_eq!(layout.nworld(), 3);
         assert_eq!(layout.offsets(Field::Qpos), &[0, a.nq, a.nq + 7, 2 * a.nq + 7]);
@@ -757,7 +759,7 @@ mod tests {
         // A qpos made bad by the caller is reported at the start of the call
         // and never read back bad.
         let m = Arc::new(model());
-        let mut p = CpuPhysics::new(m.clone(), 2);
+        let mut p = CpuPhysics::new(m.clone(), 2).expect("batch");
         let mut q = m.qpos0.clone();
         q[0] = f64::NAN;
         p.write(Field::Qpos, &[1], &q).expect("write");

@@ -33,7 +33,7 @@ pub struct Args {
 pub fn load_model(path: &Path) -> anyhow::Result<(Model, Data)> {
     let scene = read_mjcf_file(path)?;
     let model = Model::from_scene(&scene).with_context(|| format!("building the model of {}", path.display()))?;
-    let data = Data::new(&model);
+    let data = Data::try_new(&model)?;
     Ok((model, data))
 }
 
@@ -42,7 +42,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let model = Arc::new(model);
     // One world of the batched-physics seam: checked steps as MuJoCo's mj_step
     // (a divergence is reported and the world reset, never silent).
-    let mut physics = CpuPhysics::from_models(vec![model.clone()]);
+    let mut physics = CpuPhysics::from_models(vec![model.clone()])?;
     physics.data_mut()[0] = d;
     let mut rng = Rng::new(args.seed);
     let keep = args.out.is_some();

@@ -100,7 +100,8 @@ fn measure_mxt(m: &Model, ctrl: &[f64], sz: &Sizes, threads: &[usize]) -> anyhow
     // Counts from one untimed pass (the timed loops do nothing but step).
     let (mut ncon, mut nefc) = (0usize, 0usize);
     {
-        let mut p = CpuPhysics::new(shared.clone(), 1);
+        let mut p = CpuPhysics::new(shared.clone(), 1)?;
+        // The timed rounds below build the same batches, so they cannot fail.
         for k in 0..t {
             instabilities.extend_from_slice(p.rollout(&ctrl[k * nu..(k + 1) * nu], 1)?);
             ncon += p.data()[0].contact.len();
@@ -112,7 +113,7 @@ fn measure_mxt(m: &Model, ctrl: &[f64], sz: &Sizes, threads: &[usize]) -> anyhow
     let single = best_sps(
         sz.rounds,
         t,
-        || CpuPhysics::new(shared.clone(), 1),
+        || CpuPhysics::new(shared.clone(), 1).expect("built above"),
         |p| {
             let _ = std::hint::black_box(p.rollout(ctrl, t));
         },
@@ -132,7 +133,7 @@ fn measure_mxt(m: &Model, ctrl: &[f64], sz: &Sizes, threads: &[usize]) -> anyhow
         let sps = best_sps(
             sz.rounds,
             sz.batch * t,
-            || CpuPhysics::new(shared.clone(), sz.batch),
+            || CpuPhysics::new(shared.clone(), sz.batch).expect("one world of it was built above"),
             |p| {
                 pool.install(|| {
                     if let Ok(w) = p.rollout(&seq, t) {
