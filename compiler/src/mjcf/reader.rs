@@ -31,6 +31,24 @@ use crate::task::Task;
 /// Include files read at most (a guard against runaway include graphs).
 const MAX_SOURCES: usize = 256;
 
+/// Deepest element nesting accepted, counting `<mujoco>` as level 1: what
+/// MuJoCo accepts (its XML parser, tinyxml2, stops at
+/// `TINYXML2_MAX_ELEMENT_DEPTH` = 500 with its own counting: 496 nested
+/// bodies load, 497 do not). `docs/mjcf.md`, "Limits".
+pub(crate) const MAX_XML_DEPTH: usize = 498;
+
+/// XML nodes (elements, text, comments) accepted per file.
+pub(crate) const MAX_XML_NODES: u32 = 1_000_000;
+
+/// Bodies accepted besides the world body.
+pub(crate) const MAX_BODIES: usize = 10_000;
+
+/// Joints, geoms, sites, actuators, contact pairs and excludes accepted, together.
+pub(crate) const MAX_OBJECTS: usize = 100_000;
+
+/// `<default>` classes accepted (each holds a full set of defaults).
+pub(crate) const MAX_CLASSES: usize = 10_000;
+
 /// One XML text: the main file or an included one.
 struct Source {
     file: String,
@@ -57,6 +75,7 @@ pub(super) fn read(xml: &str, file: &str) -> Result<Scene> {
         body_els: vec![None],
         planes: Vec::new(),
         actuator_joints: Vec::new(),
+        objects: 0,
     };
     r.scene.option = SimOptions::default();
     r.run()?;
@@ -64,13 +83,34 @@ pub(super) fn read(xml: &str, file: &str) -> Result<Scene> {
 }
 
 fn parse(s: &Source) -> Result<Document<'_>> {
-    Document::parse(&s.text).map_err(|e| Error::Mjcf {
+    let opt = roxmltree::ParsingOptions { nodes_limit: MAX_XML_NODES, ..Default::default() };
+    let doc = Document::parse_with_options(&s.text, opt).map_err(|e| Error::Mjcf {
         file: s.file.clone(),
         line: e.pos().row,
         element: "xml".to_string(),
         attribute: None,
-        message: format!("malformed XML: {e}"),
-    })
+        message: match e {
+            roxmltree::Error::NodesLimitReached => format!("more than {MAX_XML_NODES} XML nodes (mxt's limit)"),
+            e => format!("malformed XML: {e}"),
+        },
+    })?;
+    check_depth(s, &doc)?;
+    Ok(doc)
+}
+
+/// Rejects element nesting deeper than [`MAX_XML_DEPTH`], without recursion
+/// (node ids are in document order, so a parent's depth is known first).
+fn check_depth(s: &Source, doc: &Document) -> Result<()> {
+    let mut depth = vec![0usize; doc.descendants().count()];
+    for node in doc.descendants().filter(|n| n.is_element()) {
+        let d = node.parent().map_or(0, |p| depth[p.id().get_usize()]) + 1;
+        depth[node.id().get_usize()] = d;
+        if d > MAX_XML_DEPTH {
+            let el = El { file: &s.file, text: &s.text, node };
+            return Err(el.err(None, format!("elements nested more than {MAX_XML_DEPTH} levels deep (MuJoCo's limit)")));
+        }
+    }
+    Ok(())
 }
 
 /// Reads the main text and every file it includes, transitively, and
@@ -171,6 +211,8 @@ struct Reader<'a> {
     /// Plane geoms by body, checked once all joints are known.
     planes: Vec<(usize, El<'a>)>,
     actuator_joints: Vec<(El<'a>, String)>,
+    /// Object elements read so far (see [`MAX_OBJECTS`]).
+    objects: usize,
 }
 
 impl<'a> Reader<'a> {
@@ -463,19 +505,30 @@ impl<'a> Reader<'a> {
             ],
         )?;
         let s = &mut self.scene.size;
-        if let Some(v) = el.int("njmax")? {
+        // MuJoCo's ranges: an int, -1 meaning "automatic".
+        let hi = i64::from(i32::MAX);
+        if let Some(v) = el.int_in::<i64>("njmax", -1, hi)? {
             s.njmax = Some(v);
         }
-        if let Some(v) = el.int("nconmax")? {
+        if let Some(v) = el.int_in::<i64>("nconmax", -1, hi)? {
             s.nconmax = Some(v);
         }
-        if let Some(v) = el.int("nstack")? {
+        if let Some(v) = el.int_in::<i64>("nstack", -1, hi)? {
             s.nstack = Some(v);
         }
         if el.has("memory") && (el.has("njmax") || s.njmax.is_some()) {
             return Err(el.err(Some("memory"), "at most one of 'memory', 'njmax' can be specified"));
         }
         if let Some(v) = el.string("memory") {
+            if memory_bytes(&v).is_none() {
+                return Err(el.err(
+                    Some("memory"),
+                    format!(
+                        "expected -1 or an unsigned integer with an optional suffix K, M, G, T, P or E, at most 2^63-1 bytes; got '{}'",
+                        attrs::shown(&v)
+                    ),
+                ));
+            }
             s.memory = Some(v);
         }
         Ok(())
@@ -483,9 +536,29 @@ impl<'a> Reader<'a> {
 
     /// Reads a `<default>` element into class `name` (a copy of `parent`'s
     /// class, or of the built-in defaults), then its nested classes, which
-    /// inherit the completed class whatever their position.
+    /// inherit the completed class whatever their position. Nested classes
+    /// go through a worklist: their depth is input-driven.
     fn read_default(&mut self, el: El<'a>, name: &str, parent: Option<&str>) -> Result<()> {
+        let children = self.read_default_one(el, name, parent)?;
+        // (element, parent class), reversed so that classes are read in document order.
+        let mut work: Vec<(El<'a>, String)> = children.into_iter().rev().map(|c| (c, name.to_string())).collect();
+        while let Some((c, parent)) = work.pop() {
+            let child = c.get("class").ok_or_else(|| c.err(Some("class"), "a nested default needs a class name"))?;
+            let children = self.read_default_one(c, child, Some(&parent))?;
+            work.extend(children.into_iter().rev().map(|g| (g, child.to_string())));
+        }
+        Ok(())
+    }
+
+    /// One `<default>` element's own settings; returns its nested `<default>` elements.
+    fn read_default_one(&mut self, el: El<'a>, name: &str, parent: Option<&str>) -> Result<Vec<El<'a>>> {
         el.check(&["class"], &[])?;
+        if self.classes.len() >= MAX_CLASSES {
+            return Err(el.err(None, format!("more than {MAX_CLASSES} default classes (mxt's limit)")));
+        }
+        if parent.is_some() && self.classes.contains_key(name) {
+            return Err(el.err(Some("class"), format!("repeated default class '{name}'")));
+        }
         let mut class = match parent {
             Some(p) => self.classes.get(p).cloned().ok_or_else(|| el.err(Some("class"), format!("unknown parent class '{p}'")))?,
             None => self.classes.get(name).cloned().unwrap_or_else(Class::builtin),
@@ -512,14 +585,7 @@ impl<'a> Reader<'a> {
             }
         }
         self.classes.insert(name.to_string(), class);
-        for c in children.into_iter().filter(|c| c.tag() == "default") {
-            let child = c.get("class").ok_or_else(|| c.err(Some("class"), "a nested default needs a class name"))?;
-            if self.classes.contains_key(child) {
-                return Err(c.err(Some("class"), format!("repeated default class '{child}'")));
-            }
-            self.read_default(c, child, Some(name))?;
-        }
-        Ok(())
+        Ok(children.into_iter().filter(|c| c.tag() == "default").collect())
     }
 
     fn read_custom(&mut self, el: El<'a>) -> Result<()> {
@@ -538,6 +604,15 @@ impl<'a> Reader<'a> {
                 "numeric" | "tuple" => {}
                 t => return Err(c.err(None, format!("unknown element <{t}> in <custom>"))),
             }
+        }
+        Ok(())
+    }
+
+    /// Counts one more object element against [`MAX_OBJECTS`].
+    fn count_object(&mut self, el: &El<'a>) -> Result<()> {
+        self.objects += 1;
+        if self.objects > MAX_OBJECTS {
+            return Err(el.err(None, format!("more than {MAX_OBJECTS} joints, geoms, sites, actuators, pairs and excludes (mxt's limit)")));
         }
         Ok(())
     }
@@ -612,7 +687,12 @@ impl<'a> Reader<'a> {
         }
     }
 
-    fn read_body(&mut self, el: El<'a>, parent: usize, inherited: &str) -> Result<()> {
+    /// Reads a `<body>` element's own attributes and adds the body; returns
+    /// its index and the class its children inherit.
+    fn read_body(&mut self, el: El<'a>, parent: usize, inherited: &str) -> Result<(usize, String)> {
+        if self.scene.bodies.len() > MAX_BODIES {
+            return Err(el.err(None, format!("more than {MAX_BODIES} bodies (mxt's limit)")));
+        }
         el.check(&["name", "childclass", "pos", "quat", "axisangle", "euler", "xyaxes", "zaxis", "mocap", "gravcomp"], &["user"])?;
         if let Some(g) = el.f64("gravcomp")? {
             if g != 0.0 {
@@ -635,60 +715,93 @@ impl<'a> Reader<'a> {
         body.mocap = el.bool("mocap")?.unwrap_or(false);
         let idx = self.scene.push_body(body);
         self.body_els.push(Some(el));
-        self.read_body_children(el, idx, &childclass)
+        Ok((idx, childclass))
     }
 
+    /// Reads the body tree under `el` (the world body, index 0) in document
+    /// order, depth first as MuJoCo numbers bodies, with an explicit stack:
+    /// nesting depth is input-driven and must not be able to exhaust the
+    /// call stack.
     fn read_body_children(&mut self, el: El<'a>, idx: usize, cls: &str) -> Result<()> {
-        for c in self.children(el)? {
-            match c.tag() {
-                "body" => self.read_body(c, idx, cls)?,
-                "joint" | "freejoint" if idx == 0 => return Err(c.err(None, "the world body cannot have joints")),
-                "joint" => {
-                    let j = self.read_joint(&c, cls)?;
-                    let after_ball = self.scene.bodies[idx].joints.iter().any(|p| p.kind == JointType::Ball);
-                    if after_ball && matches!(j.kind, JointType::Hinge | JointType::Ball) {
-                        return Err(c.err(Some("type"), "ball joint followed by a rotation in the same body"));
-                    }
-                    self.scene.bodies[idx].joints.push(j);
+        struct Level<'a> {
+            children: std::vec::IntoIter<El<'a>>,
+            idx: usize,
+            cls: String,
+        }
+        let mut stack = vec![Level { children: self.children(el)?.into_iter(), idx, cls: cls.to_string() }];
+        while let Some(top) = stack.last_mut() {
+            let Some(c) = top.children.next() else {
+                stack.pop();
+                continue;
+            };
+            let (idx, cls) = (top.idx, top.cls.clone());
+            if c.tag() == "body" {
+                // Per file the XML depth check bounds this; included files nest further.
+                if stack.len() > MAX_XML_DEPTH {
+                    return Err(c.err(
+                        None,
+                        format!("bodies nested more than {MAX_XML_DEPTH} levels deep, counting included files (MuJoCo's limit)"),
+                    ));
                 }
-                "freejoint" => {
-                    c.check(&["name", "align"], &["group"])?;
-                    if let Some(true) = c.keyword("align", &[("false", false), ("auto", false), ("true", true)])? {
-                        return Err(c.err(Some("align"), "aligning free bodies is not supported"));
-                    }
-                    // <freejoint> ignores default classes.
-                    let j = Joint::new(c.get("name").unwrap_or_default(), JointType::Free);
-                    claim(&mut self.names.joint, &j.name, "joint", &c)?;
-                    self.scene.bodies[idx].joints.push(j);
-                }
-                "inertial" => {
-                    if idx == 0 {
-                        return Err(c.err(None, "the world body cannot have an inertial"));
-                    }
-                    if self.scene.bodies[idx].inertial.is_some() {
-                        return Err(c.err(None, "a body can have only one <inertial>"));
-                    }
-                    let i = self.read_inertial(&c)?;
-                    self.scene.bodies[idx].inertial = Some(i);
-                }
-                "geom" => {
-                    let g = self.read_geom(&c, cls)?;
-                    if g.kind == GeomType::Plane {
-                        self.planes.push((idx, c));
-                    }
-                    self.scene.bodies[idx].geoms.push(g);
-                }
-                "site" => {
-                    let s = self.read_site(&c, cls)?;
-                    self.scene.bodies[idx].sites.push(s);
-                }
-                // Rendering only.
-                "camera" | "light" => {}
-                t @ ("frame" | "composite" | "flexcomp" | "replicate" | "attach" | "plugin") => {
-                    return Err(c.err(None, format!("<{t}> is not supported by mxt")));
-                }
-                t => return Err(c.err(None, format!("unknown or unsupported element <{t}> in a body"))),
+                let (child, child_cls) = self.read_body(c, idx, &cls)?;
+                stack.push(Level { children: self.children(c)?.into_iter(), idx: child, cls: child_cls });
+            } else {
+                self.read_body_item(c, idx, &cls)?;
             }
+        }
+        Ok(())
+    }
+
+    /// One non-body child element of body `idx`.
+    fn read_body_item(&mut self, c: El<'a>, idx: usize, cls: &str) -> Result<()> {
+        self.count_object(&c)?;
+        match c.tag() {
+            "joint" | "freejoint" if idx == 0 => return Err(c.err(None, "the world body cannot have joints")),
+            "joint" => {
+                let j = self.read_joint(&c, cls)?;
+                let after_ball = self.scene.bodies[idx].joints.iter().any(|p| p.kind == JointType::Ball);
+                if after_ball && matches!(j.kind, JointType::Hinge | JointType::Ball) {
+                    return Err(c.err(Some("type"), "ball joint followed by a rotation in the same body"));
+                }
+                self.scene.bodies[idx].joints.push(j);
+            }
+            "freejoint" => {
+                c.check(&["name", "align"], &["group"])?;
+                if let Some(true) = c.keyword("align", &[("false", false), ("auto", false), ("true", true)])? {
+                    return Err(c.err(Some("align"), "aligning free bodies is not supported"));
+                }
+                // <freejoint> ignores default classes.
+                let j = Joint::new(c.get("name").unwrap_or_default(), JointType::Free);
+                claim(&mut self.names.joint, &j.name, "joint", &c)?;
+                self.scene.bodies[idx].joints.push(j);
+            }
+            "inertial" => {
+                if idx == 0 {
+                    return Err(c.err(None, "the world body cannot have an inertial"));
+                }
+                if self.scene.bodies[idx].inertial.is_some() {
+                    return Err(c.err(None, "a body can have only one <inertial>"));
+                }
+                let i = self.read_inertial(&c)?;
+                self.scene.bodies[idx].inertial = Some(i);
+            }
+            "geom" => {
+                let g = self.read_geom(&c, cls)?;
+                if g.kind == GeomType::Plane {
+                    self.planes.push((idx, c));
+                }
+                self.scene.bodies[idx].geoms.push(g);
+            }
+            "site" => {
+                let s = self.read_site(&c, cls)?;
+                self.scene.bodies[idx].sites.push(s);
+            }
+            // Rendering only.
+            "camera" | "light" => {}
+            t @ ("frame" | "composite" | "flexcomp" | "replicate" | "attach" | "plugin") => {
+                return Err(c.err(None, format!("<{t}> is not supported by mxt")));
+            }
+            t => return Err(c.err(None, format!("unknown or unsupported element <{t}> in a body"))),
         }
         Ok(())
     }
@@ -797,6 +910,7 @@ impl<'a> Reader<'a> {
     fn read_contact(&mut self, el: El<'a>) -> Result<()> {
         el.check(&[], &[])?;
         for c in self.children(el)? {
+            self.count_object(&c)?;
             match c.tag() {
                 "exclude" => {
                     c.check(&["name", "body1", "body2"], &[])?;
@@ -832,6 +946,7 @@ impl<'a> Reader<'a> {
     fn read_actuators(&mut self, el: El<'a>) -> Result<()> {
         el.check(&[], &[])?;
         for c in self.children(el)? {
+            self.count_object(&c)?;
             let kind = match c.tag() {
                 "general" => ActKind::General,
                 "motor" => ActKind::Motor,
@@ -885,6 +1000,26 @@ impl<'a> Reader<'a> {
         }
         Ok(())
     }
+}
+
+/// `<size memory>` in bytes as MuJoCo reads it (-1: automatic), or None.
+fn memory_bytes(v: &str) -> Option<i64> {
+    if v == "-1" {
+        return Some(-1);
+    }
+    let (digits, suffix) = match v.char_indices().last()? {
+        (i, c) if c.is_ascii_alphabetic() => (&v[..i], Some(c.to_ascii_uppercase())),
+        _ => (v, None),
+    };
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let shift = match suffix {
+        None => 0,
+        Some(c) => 10 * (1 + "KMGTPE".find(c)? as u32),
+    };
+    let n: i64 = digits.parse().ok()?;
+    n.checked_mul(1i64.checked_shl(shift)?).filter(|_| shift < 63)
 }
 
 fn set_flag(f: &mut Flags, name: &str, v: bool) {

@@ -284,18 +284,36 @@ fn write_size(scene: &Scene, out: &mut String) {
     tag.empty(out, 1);
 }
 
+/// Writes body `i` and its subtree, depth first, with an explicit stack (a
+/// scene's nesting depth is not bounded by the call stack).
 fn write_body(scene: &Scene, children: &[Vec<usize>], i: usize, out: &mut String, depth: usize) {
-    let b = &scene.bodies[i];
-    let mut tag = Tag::new("body").name(&b.name).vec("pos", &b.pos).vec("quat", &b.quat);
-    if b.mocap {
-        tag = tag.bool("mocap", true);
+    // (body, depth, next child to write)
+    let mut stack: Vec<(usize, usize, usize)> = Vec::new();
+    let open = |i: usize, depth: usize, out: &mut String| {
+        let b = &scene.bodies[i];
+        let mut tag = Tag::new("body").name(&b.name).vec("pos", &b.pos).vec("quat", &b.quat);
+        if b.mocap {
+            tag = tag.bool("mocap", true);
+        }
+        tag.open(out, depth);
+        write_body_content(b, out, depth + 1);
+    };
+    open(i, depth, out);
+    stack.push((i, depth, 0));
+    while let Some(top) = stack.last_mut() {
+        let (b, d, k) = *top;
+        match children[b].get(k) {
+            Some(&c) => {
+                top.2 += 1;
+                open(c, d + 1, out);
+                stack.push((c, d + 1, 0));
+            }
+            None => {
+                close(out, d, "body");
+                stack.pop();
+            }
+        }
     }
-    tag.open(out, depth);
-    write_body_content(b, out, depth + 1);
-    for &c in &children[i] {
-        write_body(scene, children, c, out, depth + 1);
-    }
-    close(out, depth, "body");
 }
 
 fn write_body_content(b: &Body, out: &mut String, depth: usize) {

@@ -76,31 +76,38 @@ impl<'a> El<'a> {
         self.get(name).map(str::to_string)
     }
 
-    fn numbers(&self, name: &str, value: &str) -> Result<Vec<f64>> {
-        value
-            .split_ascii_whitespace()
-            .map(|t| match t.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(v),
-                Ok(_) => Err(self.err(Some(name), format!("'{t}' is not a finite number"))),
-                Err(_) => Err(self.err(Some(name), format!("bad number '{t}'"))),
-            })
-            .collect()
+    /// At most `max` numbers: parsing stops at the first one too many, so
+    /// an attribute holding millions of numbers costs nothing to refuse.
+    fn numbers(&self, name: &str, value: &str, max: usize, what: &str) -> Result<Vec<f64>> {
+        let mut out = Vec::new();
+        for t in value.split_ascii_whitespace() {
+            if out.len() == max {
+                return Err(self.err(Some(name), format!("expected {what}, got '{}'", shown(value))));
+            }
+            match t.parse::<f64>() {
+                Ok(v) if v.is_finite() => out.push(v),
+                Ok(_) => return Err(self.err(Some(name), format!("'{}' is not a finite number", shown(t)))),
+                Err(_) => return Err(self.err(Some(name), format!("bad number '{}'", shown(t)))),
+            }
+        }
+        Ok(out)
     }
 
     pub fn f64(&self, name: &str) -> Result<Option<f64>> {
         let Some(v) = self.get(name) else { return Ok(None) };
-        let n = self.numbers(name, v)?;
+        let n = self.numbers(name, v, 1, "one number")?;
         match n.as_slice() {
             [x] => Ok(Some(*x)),
-            _ => Err(self.err(Some(name), format!("expected one number, got '{v}'"))),
+            _ => Err(self.err(Some(name), format!("expected one number, got '{}'", shown(v)))),
         }
     }
 
     /// Exactly `N` numbers.
     pub fn vec<const N: usize>(&self, name: &str) -> Result<Option<[f64; N]>> {
         let Some(v) = self.get(name) else { return Ok(None) };
-        let n = self.numbers(name, v)?;
-        let arr: [f64; N] = n.try_into().map_err(|_| self.err(Some(name), format!("expected {N} numbers, got '{v}'")))?;
+        let what = format!("{N} numbers");
+        let n = self.numbers(name, v, N, &what)?;
+        let arr: [f64; N] = n.try_into().map_err(|_| self.err(Some(name), format!("expected {what}, got '{}'", shown(v))))?;
         Ok(Some(arr))
     }
 
@@ -108,18 +115,15 @@ impl<'a> El<'a> {
     /// the remaining entries, e.g. `friction="0.7"`). Returns whether present.
     pub fn partial(&self, name: &str, dst: &mut [f64]) -> Result<bool> {
         let Some(v) = self.get(name) else { return Ok(false) };
-        let n = self.numbers(name, v)?;
         // MuJoCo accepts an empty value and keeps every entry.
-        if n.len() > dst.len() {
-            return Err(self.err(Some(name), format!("expected at most {} numbers, got '{v}'", dst.len())));
-        }
+        let n = self.numbers(name, v, dst.len(), &format!("at most {} numbers", dst.len()))?;
         dst[..n.len()].copy_from_slice(&n);
         Ok(true)
     }
 
     pub fn int(&self, name: &str) -> Result<Option<i64>> {
         let Some(v) = self.get(name) else { return Ok(None) };
-        v.trim().parse::<i64>().map(Some).map_err(|_| self.err(Some(name), format!("bad integer '{v}'")))
+        v.trim().parse::<i64>().map(Some).map_err(|_| self.err(Some(name), format!("bad integer '{}'", shown(v))))
     }
 
     /// An integer in `lo..=hi`, converted to `T`.
@@ -137,7 +141,7 @@ impl<'a> El<'a> {
             Some((_, t)) => Ok(Some(*t)),
             None => {
                 let names: Vec<&str> = table.iter().map(|(k, _)| *k).collect();
-                Err(self.err(Some(name), format!("unknown or unsupported value '{v}' (expected one of: {})", names.join(", "))))
+                Err(self.err(Some(name), format!("unknown or unsupported value '{}' (expected one of: {})", shown(v), names.join(", "))))
             }
         }
     }
@@ -149,4 +153,18 @@ impl<'a> El<'a> {
     pub fn tri(&self, name: &str) -> Result<Option<Tri>> {
         self.keyword(name, &[("false", Tri::False), ("true", Tri::True), ("auto", Tri::Auto)])
     }
+}
+
+/// An attribute value as quoted in a message: whole when short, else its
+/// start (a value can be megabytes long).
+pub(super) fn shown(v: &str) -> std::borrow::Cow<'_, str> {
+    const MAX: usize = 64;
+    if v.len() <= MAX {
+        return v.into();
+    }
+    let mut end = MAX;
+    while !v.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}... ({} bytes)", &v[..end], v.len()).into()
 }
