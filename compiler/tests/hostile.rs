@@ -3,8 +3,161 @@
 //! overflow or an unbounded allocation. Inputs are generated here; the seeds
 //! are the catalogue's compiled MJCF and the unimal fixtures (read in place).
 
+#[path = "hostile/cases.rs"]
+mod cases;
+
+use cases::{mutations, number_cases, run, structural_cases, truncations, Case, Rng};
 use mxt_compiler::catalogue::{Catalogue, Morphology};
-use mxt_compiler::{compose, mjcf};
+use mxt_compiler::{compiled, compose, mjcf, mtg, urdf};
+
+/// Reads `text`; a scene it returns must write out and read back to itself,
+/// and compile, build its MTG and write URDF or give errors with messages.
+/// Broken invariants panic (and fail the case).
+fn check(text: &str) -> Result<(), String> {
+    let scene = mjcf::read_mjcf_str(text, "hostile.xml").map_err(|e| e.to_string())?;
+    let xml = mjcf::write_mjcf(&scene);
+    let back = mjcf::read_mjcf_str(&xml, "hostile-reemitted.xml").unwrap_or_else(|e| panic!("re-emitted MJCF does not read back: {e}"));
+    assert!(back == scene, "re-emitted MJCF reads back to a different scene");
+    let not_empty = |e: mxt_compiler::Error| {
+        let m = e.to_string();
+        assert!(!m.trim().is_empty(), "an error with an empty message");
+    };
+    match compiled::compile(&scene) {
+        Ok(c) => {
+            for (i, b) in c.bodies.iter().enumerate() {
+                let finite = b.mass.is_finite() && b.inertia.iter().chain(&b.ipos).chain(&b.iquat).all(|x| x.is_finite());
+                assert!(finite, "body {i} compiles to non-finite mass or inertia: {b:?}");
+            }
+        }
+        Err(e) => not_empty(e),
+    }
+    if scene.task.is_some() {
+        if let Err(e) = mtg::build_mtg(&scene) {
+            not_empty(e);
+        }
+    }
+    if let Err(e) = urdf::write_urdf(&scene) {
+        not_empty(e);
+    }
+    Ok(())
+}
+
+fn assert_none_failed(what: &str, cases: &[Case], failures: Vec<String>) {
+    assert!(failures.is_empty(), "{what}: {} of {} cases failed:\n{}", failures.len(), cases.len(), failures.join("\n"));
+}
+
+/// The unimal fixtures (beside the repository; read in place, never copied).
+fn unimal_fixtures(n: usize) -> Vec<(String, String)> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/unimals");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("unimal fixtures at {}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "xml"))
+        .collect();
+    files.sort();
+    files
+        .into_iter()
+        .take(n)
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read_to_string(&p).unwrap()))
+        .collect()
+}
+
+#[test]
+fn deep_nesting_huge_sizes_bad_references_and_encodings() {
+    let cases = structural_cases();
+    assert_none_failed("structural", &cases, run(&cases, check));
+}
+
+#[test]
+fn small_model_reads_and_compiles() {
+    check(SMALL).unwrap();
+}
+
+#[test]
+fn nan_inf_and_extreme_numbers_in_every_attribute() {
+    let mut cases = Vec::new();
+    number_cases("small", SMALL, &mut cases);
+    assert!(cases.len() > 500, "{} cases", cases.len());
+    assert_none_failed("numbers", &cases, run(&cases, check));
+}
+
+#[test]
+fn truncated_and_mutated_models() {
+    let mut cases = Vec::new();
+    let mut rng = Rng::new(17);
+    truncations("small", SMALL, 400, &mut cases);
+    mutations("small", SMALL, 400, &mut rng, &mut cases);
+    for (name, xml) in catalogue_seeds(3) {
+        truncations(&name, &xml, 100, &mut cases);
+        mutations(&name, &xml, 100, &mut rng, &mut cases);
+    }
+    for (name, xml) in unimal_fixtures(3) {
+        truncations(&name, &xml, 100, &mut cases);
+        mutations(&name, &xml, 100, &mut rng, &mut cases);
+    }
+    assert_none_failed("truncations and mutations", &cases, run(&cases, check));
+}
+
+#[test]
+fn random_bytes() {
+    let mut rng = Rng::new(3);
+    let cases: Vec<Case> = (0..2000)
+        .map(|i| {
+            let len = rng.below(300);
+            let mut b: Vec<u8> = (0..len).map(|_| rng.next() as u8).collect();
+            // Half of them start like MJCF, so the reader gets past the XML.
+            if i % 2 == 0 {
+                b.splice(0..0, b"<mujoco><worldbody><body>".iter().copied());
+            }
+            cases::case(format!("random bytes {i}"), String::from_utf8_lossy(&b), cases::Expect::Any)
+        })
+        .collect();
+    assert_none_failed("random bytes", &cases, run(&cases, check));
+}
+
+/// Files: UTF-16 and invalid UTF-8 are I/O errors naming the path.
+#[test]
+fn files_that_are_not_utf8() {
+    let dir = std::env::temp_dir().join(format!("mxt-hostile-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let utf16: Vec<u8> =
+        [0xFF, 0xFE].into_iter().chain("<mujoco><worldbody/></mujoco>".encode_utf16().flat_map(u16::to_le_bytes)).collect();
+    for (name, bytes) in [("utf16.xml", utf16), ("latin1.xml", b"<mujoco model=\"caf\xe9\"/>".to_vec())] {
+        let path = dir.join(name);
+        std::fs::write(&path, bytes).unwrap();
+        let err = mjcf::read_mjcf_file(&path).expect_err(name).to_string();
+        assert!(err.contains(name), "{name}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Include chains: files nest bodies further than one file can; the body
+/// depth still has MuJoCo's limit, and include counts theirs.
+#[test]
+fn long_include_chains() {
+    let dir = std::env::temp_dir().join(format!("mxt-hostile-inc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // 300 files, each a body that includes the next.
+    for i in 0..300 {
+        let inner = if i + 1 < 300 { format!("<include file=\"f{}.xml\"/>", i + 1) } else { "<geom size=\"1\"/>".into() };
+        std::fs::write(dir.join(format!("f{i}.xml")), format!("<mujoco><body>{inner}</body></mujoco>")).unwrap();
+    }
+    let main = dir.join("main.xml");
+    std::fs::write(&main, "<mujoco><worldbody><include file=\"f0.xml\"/></worldbody></mujoco>").unwrap();
+    let err = mjcf::read_mjcf_file(&main).expect_err("300 includes").to_string();
+    assert!(err.contains("more than 256 included files"), "{err}");
+    // Two files of 400 nested bodies each: 800 deep in all.
+    let deep = |n: usize, inner: &str| format!("<mujoco>{}{inner}{}</mujoco>", "<body>".repeat(n), "</body>".repeat(n));
+    std::fs::write(dir.join("d1.xml"), deep(400, "<geom size=\"1\"/>")).unwrap();
+    std::fs::write(
+        &main,
+        format!("<mujoco><worldbody>{}<include file=\"d1.xml\"/>{}</worldbody></mujoco>", "<body>".repeat(400), "</body>".repeat(400)),
+    )
+    .unwrap();
+    let err = mjcf::read_mjcf_file(&main).expect_err("800 deep").to_string();
+    assert!(err.contains("bodies nested more than 498 levels deep, counting included files"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
 
 /// A small model that uses most of what the reader supports.
 const SMALL: &str = r#"<mujoco model="small">

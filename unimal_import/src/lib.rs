@@ -62,7 +62,7 @@ pub fn agent_from_scene(mut scene: Scene, file: &str, model: &str) -> Result<Age
     let ctx = format!("unimal {file}");
     if let Some(g) = scene.bodies[0].geoms.first() {
         // A floor in the file would be a second ground: environments add their own.
-        let name = if g.name.is_empty() { format!("a {} geom", g.kind.keyword()) } else { format!("geom '{}'", g.name) };
+        let name = if g.name.is_empty() { format!("a {} geom", g.kind.keyword()) } else { format!("geom '{}'", shown(&g.name)) };
         return Err(Error::invalid(
             ctx,
             format!(
@@ -73,18 +73,18 @@ pub fn agent_from_scene(mut scene: Scene, file: &str, model: &str) -> Result<Age
     }
     match scene.bodies.get(1) {
         Some(b) if b.name == ROOT => {}
-        Some(b) => return Err(Error::invalid(ctx, format!("the first body is '{}'; a unimal's root body is '{ROOT}'", b.name))),
+        Some(b) => return Err(Error::invalid(ctx, format!("the first body is '{}'; a unimal's root body is '{ROOT}'", shown(&b.name)))),
         None => return Err(Error::invalid(ctx, format!("the file has no bodies; a unimal's root body is '{ROOT}'"))),
     }
     if let Some(other) = scene.bodies.iter().skip(2).find(|b| b.parent == 0) {
         return Err(Error::invalid(
             ctx,
-            format!("body '{}' is a second tree under the world; a unimal is one tree under '{ROOT}'", other.name),
+            format!("body '{}' is a second tree under the world; a unimal is one tree under '{ROOT}'", shown(&other.name)),
         ));
     }
     let root = &scene.bodies[1];
     if !(root.joints.len() == 1 && root.joints[0].kind == JointType::Free) {
-        let found: Vec<String> = root.joints.iter().map(|j| format!("'{}' ({:?})", j.name, j.kind)).collect();
+        let found: Vec<String> = root.joints.iter().map(|j| format!("'{}' ({:?})", shown(&j.name), j.kind)).collect();
         return Err(Error::invalid(
             ctx,
             format!(
@@ -111,6 +111,20 @@ pub fn agent_from_scene(mut scene: Scene, file: &str, model: &str) -> Result<Age
     scene.model = model.to_string();
     scene.task = None;
     Ok(Agent { scene, root: ROOT.to_string(), feet, friction: UNIMAL_FRICTION })
+}
+
+/// A name as quoted in a message: whole when short, else its start and
+/// length (names can be megabytes long).
+fn shown(name: &str) -> String {
+    const MAX: usize = 64;
+    if name.len() <= MAX {
+        return name.to_string();
+    }
+    let mut end = MAX;
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}... ({} bytes)", &name[..end], name.len())
 }
 
 /// The unimal id a file stem names: the stem itself when it is an id (groups

@@ -1056,6 +1056,14 @@ fn set_flag(f: &mut Flags, name: &str, v: bool) {
 /// reading a written (already normalised) value gives back the same bits.
 fn unit_quat(q: Quat) -> Option<Quat> {
     let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if !n.is_finite() {
+        if q.iter().any(|x| !x.is_finite()) {
+            return None;
+        }
+        // Components near f64::MAX: the squares overflow; scale down first.
+        let m = q.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        return unit_quat([q[0] / m, q[1] / m, q[2] / m, q[3] / m]);
+    }
     if n < 1e-15 {
         None
     } else if (n - 1.0).abs() <= 4.0 * f64::EPSILON {
@@ -1068,6 +1076,14 @@ fn unit_quat(q: Quat) -> Option<Quat> {
 /// As [`unit_quat`] for 3-vectors.
 fn unit_vec(v: crate::scene::Vec3) -> Option<crate::scene::Vec3> {
     let n = math::norm(v);
+    if !n.is_finite() {
+        if v.iter().any(|x| !x.is_finite()) {
+            return None;
+        }
+        // As in unit_quat: finite components whose squares overflow.
+        let m = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        return unit_vec(math::scale(v, 1.0 / m));
+    }
     if n < 1e-15 {
         None
     } else if (n - 1.0).abs() <= 4.0 * f64::EPSILON {
