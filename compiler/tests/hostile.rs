@@ -219,29 +219,25 @@ const SMALL: &str = r#"<mujoco model="small">
 </mujoco>
 "#;
 
-/// Catalogue environments whose compiled MJCF seed the mutations: one per
-/// (family, task kind) seen first, at most `max`.
+/// Catalogue environments whose compiled MJCF seed the mutations: per family
+/// and task (the name's first two words, `ant_push`), the smallest file; at
+/// most `max`, in name order.
 fn catalogue_seeds(max: usize) -> Vec<(String, String)> {
     let catalogue = Catalogue::load().expect("catalogue loads");
-    let mut seen = std::collections::HashSet::new();
-    let mut out = Vec::new();
+    let mut best: std::collections::BTreeMap<String, (String, String)> = std::collections::BTreeMap::new();
     for entry in catalogue.entries() {
         if !matches!(entry.spec.morphology, Morphology::Procedural(_)) {
             continue;
         }
         let name = entry.name().to_string();
-        // Family and task: the name without its trailing size number.
-        let key: String = name.trim_end_matches(|c: char| c.is_ascii_digit() || c == '_').to_string();
-        if !seen.insert(key) {
-            continue;
-        }
+        let key = name.split('_').take(2).collect::<Vec<_>>().join("_");
         let scene = compose::compile_env_in(&catalogue, &name).expect("catalogue env compiles");
-        out.push((name, mjcf::write_mjcf(&scene)));
-        if out.len() == max {
-            break;
+        let xml = mjcf::write_mjcf(&scene);
+        if !matches!(best.get(&key), Some((_, b)) if b.len() <= xml.len()) {
+            best.insert(key, (name, xml));
         }
     }
-    out
+    best.into_values().take(max).collect()
 }
 
 /// Writes the libFuzzer seed corpus (`fuzz/corpus/read_mjcf/`): the small

@@ -190,7 +190,7 @@ struct Names {
 
 fn claim(set: &mut HashSet<String>, name: &str, kind: &str, el: &El) -> Result<()> {
     if !name.is_empty() && !set.insert(name.to_string()) {
-        return Err(el.err(Some("name"), format!("repeated {kind} name '{name}'")));
+        return Err(el.err(Some("name"), format!("repeated {kind} name '{}'", attrs::shown(name))));
     }
     Ok(())
 }
@@ -328,7 +328,7 @@ impl<'a> Reader<'a> {
         if let Some(seq) = el.get("eulerseq") {
             let b = seq.as_bytes();
             if b.len() != 3 || !b.iter().all(|c| b"xyzXYZ".contains(c)) {
-                return Err(el.err(Some("eulerseq"), format!("'{seq}' is not three of x, y, z, X, Y, Z")));
+                return Err(el.err(Some("eulerseq"), format!("'{}' is not three of x, y, z, X, Y, Z", attrs::shown(seq))));
             }
             self.eulerseq = [b[0], b[1], b[2]];
         }
@@ -553,14 +553,17 @@ impl<'a> Reader<'a> {
     /// One `<default>` element's own settings; returns its nested `<default>` elements.
     fn read_default_one(&mut self, el: El<'a>, name: &str, parent: Option<&str>) -> Result<Vec<El<'a>>> {
         el.check(&["class"], &[])?;
-        if self.classes.len() >= MAX_CLASSES {
+        // `classes` holds 'main' besides the nested classes.
+        if self.classes.len() > MAX_CLASSES {
             return Err(el.err(None, format!("more than {MAX_CLASSES} default classes (mxt's limit)")));
         }
         if parent.is_some() && self.classes.contains_key(name) {
-            return Err(el.err(Some("class"), format!("repeated default class '{name}'")));
+            return Err(el.err(Some("class"), format!("repeated default class '{}'", attrs::shown(name))));
         }
         let mut class = match parent {
-            Some(p) => self.classes.get(p).cloned().ok_or_else(|| el.err(Some("class"), format!("unknown parent class '{p}'")))?,
+            Some(p) => {
+                self.classes.get(p).cloned().ok_or_else(|| el.err(Some("class"), format!("unknown parent class '{}'", attrs::shown(p))))?
+            }
             None => self.classes.get(name).cloned().unwrap_or_else(Class::builtin),
         };
         let children = self.children(el)?;
@@ -619,7 +622,7 @@ impl<'a> Reader<'a> {
 
     fn class(&self, el: &El<'a>, inherited: &str) -> Result<&Class> {
         let name = el.get("class").unwrap_or(inherited);
-        self.classes.get(name).ok_or_else(|| el.err(Some("class"), format!("unknown default class '{name}'")))
+        self.classes.get(name).ok_or_else(|| el.err(Some("class"), format!("unknown default class '{}'", attrs::shown(name))))
     }
 
     fn angle(&self, a: f64) -> f64 {
@@ -700,7 +703,9 @@ impl<'a> Reader<'a> {
             }
         }
         let childclass = match el.get("childclass") {
-            Some(c) if !self.classes.contains_key(c) => return Err(el.err(Some("childclass"), format!("unknown default class '{c}'"))),
+            Some(c) if !self.classes.contains_key(c) => {
+                return Err(el.err(Some("childclass"), format!("unknown default class '{}'", attrs::shown(c))))
+            }
             Some(c) => c.to_string(),
             None => inherited.to_string(),
         };
@@ -917,7 +922,7 @@ impl<'a> Reader<'a> {
                     let body = |a: &str| -> Result<String> {
                         let b = c.get(a).ok_or_else(|| c.err(Some(a), "missing required attribute"))?;
                         if !self.names.body.contains(b) {
-                            return Err(c.err(Some(a), format!("unknown body '{b}'")));
+                            return Err(c.err(Some(a), format!("unknown body '{}'", attrs::shown(b))));
                         }
                         Ok(b.to_string())
                     };
@@ -931,7 +936,7 @@ impl<'a> Reader<'a> {
                     for (a, dst) in [("geom1", &mut p.geom1), ("geom2", &mut p.geom2)] {
                         let g = c.get(a).ok_or_else(|| c.err(Some(a), "missing required attribute"))?;
                         if !self.names.geom.contains(g) {
-                            return Err(c.err(Some(a), format!("unknown geom '{g}'")));
+                            return Err(c.err(Some(a), format!("unknown geom '{}'", attrs::shown(g))));
                         }
                         *dst = g.to_string();
                     }
@@ -979,7 +984,7 @@ impl<'a> Reader<'a> {
     fn late_checks(&self) -> Result<()> {
         for (el, joint) in &self.actuator_joints {
             if !self.names.joint.contains(joint) {
-                return Err(el.err(Some("joint"), format!("unknown joint '{joint}'")));
+                return Err(el.err(Some("joint"), format!("unknown joint '{}'", attrs::shown(joint))));
             }
         }
         let n = self.scene.bodies.len();

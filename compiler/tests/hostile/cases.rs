@@ -226,6 +226,11 @@ pub fn structural_cases() -> Vec<Case> {
         Expect::Err(&["<geom>", "more than 100000"]),
     ));
     v.push(case(
+        "10000 default classes",
+        format!("<mujoco><default>{}</default></mujoco>", (0..10_000).map(|i| format!("<default class=\"k{i}\"/>")).collect::<String>()),
+        Expect::Ok,
+    ));
+    v.push(case(
         "10001 default classes",
         format!("<mujoco><default>{}</default></mujoco>", (0..10_001).map(|i| format!("<default class=\"k{i}\"/>")).collect::<String>()),
         Expect::Err(&["<default>", "more than 10000 default classes"]),
@@ -257,6 +262,22 @@ pub fn structural_cases() -> Vec<Case> {
     v.push(case("1 MB number", wrap(&format!("<body pos=\"1{} 0 0\"/>", "0".repeat(1 << 20))), Expect::Err(&["'pos'", "finite"])));
     v.push(case("1 MB digits after the point", wrap(&format!("<body pos=\"0.{} 0 0\"/>", "1".repeat(1 << 20))), Expect::Ok));
     v.push(case("1 MB keyword", wrap(&format!("<geom type=\"{mega}\"/>")), Expect::Err(&["'type'", "bytes)"])));
+    v.push(case(
+        "1 MB unknown class",
+        wrap(&format!("<body><geom class=\"{mega}\" size=\"1\"/></body>")),
+        Expect::Err(&["'class'", "bytes)"]),
+    ));
+    v.push(case(
+        "1 MB repeated body name",
+        wrap(&format!("<body name=\"{mega}\"/><body name=\"{mega}\"/>")),
+        Expect::Err(&["repeated body name", "bytes)"]),
+    ));
+    v.push(case(
+        "1 MB unknown joint",
+        format!("<mujoco><actuator><motor joint=\"{mega}\"/></actuator></mujoco>"),
+        Expect::Err(&["unknown joint", "bytes)"]),
+    ));
+    v.push(case("1 MB eulerseq", format!("<mujoco><compiler eulerseq=\"{mega}\"/></mujoco>"), Expect::Err(&["'eulerseq'", "bytes)"])));
     v.push(case("1 MB comment", format!("<mujoco><!--{mega}--><worldbody/></mujoco>"), Expect::Ok));
     // <size>.
     for (attr, value, ok) in [
