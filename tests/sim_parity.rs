@@ -112,7 +112,7 @@ fn built_scenes() -> Vec<Scene> {
     let mut torso = Body::new("torso", 0);
     torso.pos = [0.1, -0.2, 1.0];
     torso.quat = [0.9, 0.1, -0.3, 0.2];
-    torso.quat = mxt_compiler::math::quat_normalize(torso.quat);
+    torso.quat = mxt_math::quat_normalize(torso.quat);
     torso.joints.push(Joint::new("root", JointType::Free));
     let mut g = Geom::new(GeomType::Box, [0.2, 0.1, 0.05]);
     g.pos = [0.02, 0.0, 0.01];
@@ -121,7 +121,7 @@ fn built_scenes() -> Vec<Scene> {
     let t = s.push_body(torso);
     let mut limb = Body::new("limb", t);
     limb.pos = [0.3, 0.0, 0.0];
-    limb.quat = mxt_compiler::math::quat_normalize([0.7, 0.0, 0.7, 0.1]);
+    limb.quat = mxt_math::quat_normalize([0.7, 0.0, 0.7, 0.1]);
     let mut ball = Joint::new("shoulder", JointType::Ball);
     ball.pos = [-0.05, 0.01, 0.0];
     ball.damping = 0.3;
@@ -129,7 +129,7 @@ fn built_scenes() -> Vec<Scene> {
     ball.armature = 0.01;
     limb.joints.push(ball);
     let mut slide = Joint::new("extend", JointType::Slide);
-    slide.axis = mxt_compiler::math::normalize([0.2, 1.0, 0.1]);
+    slide.axis = mxt_math::normalize_or_keep([0.2, 1.0, 0.1]);
     slide.stiffness = 2.0;
     slide.springref = 0.1;
     slide.ref_ = 0.05;
@@ -141,7 +141,7 @@ fn built_scenes() -> Vec<Scene> {
     let mut fore = Body::new("fore", l);
     fore.pos = [0.3, 0.05, -0.1];
     let mut h1 = Joint::new("elbow", JointType::Hinge);
-    h1.axis = mxt_compiler::math::normalize([0.0, 1.0, 1.0]);
+    h1.axis = mxt_math::normalize_or_keep([0.0, 1.0, 1.0]);
     h1.pos = [0.0, 0.02, 0.0];
     h1.damping = 0.5;
     h1.armature = 0.02;
@@ -153,7 +153,7 @@ fn built_scenes() -> Vec<Scene> {
     h2.axis = [1.0, 0.0, 0.0];
     fore.joints.push(h2);
     let mut cyl = Geom::new(GeomType::Cylinder, [0.03, 0.1, 0.0]);
-    cyl.quat = mxt_compiler::math::quat_normalize([0.5, 0.5, 0.5, 0.5]);
+    cyl.quat = mxt_math::quat_normalize([0.5, 0.5, 0.5, 0.5]);
     fore.geoms.push(cyl);
     let mut ell = Geom::new(GeomType::Ellipsoid, [0.05, 0.03, 0.02]);
     ell.pos = [0.0, 0.0, -0.1];

@@ -19,7 +19,7 @@ pub use schema::{Blueprint, Layout};
 use crate::agent::{Agent, Foot};
 use crate::assets;
 use crate::error::{Error, Result};
-use crate::math;
+use mxt_math as math;
 use crate::scene::{Actuator, Body, Geom, GeomType, Joint, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
 use schema::{JointDef, LegDef};
 
@@ -333,7 +333,7 @@ impl Builder<'_> {
     fn attach(&mut self, body: &mut Body, joint: &JointDef, vars: &[(&str, u32)], scale: f64, frame: Quat) -> Result<Vec<String>> {
         let parent_anchor = math::quat_rotate(frame, math::add(math::scale(joint.parent_offset, scale), joint.parent_offset_fixed));
         let child_anchor = math::add(math::scale(joint.child_offset, scale), joint.child_offset_fixed);
-        let reference = math::quat_mul(frame, joint.reference);
+        let reference = math::mul_quat(frame, joint.reference);
         let pose = default_pose(reference, joint);
         body.quat = pose.quat;
         body.pos = math::sub(parent_anchor, math::quat_rotate(pose.quat, child_anchor));
@@ -347,7 +347,7 @@ impl Builder<'_> {
             h.pos = child_anchor;
             // Degree-to-radian rotations leave 1e-16 residues on zero components;
             // snap them so emitted axes read as the blueprint means them.
-            h.axis = math::normalize(axis).map(|c| if c.abs() < 1e-12 { 0.0 } else { c });
+            h.axis = math::normalize_or_keep(axis).map(|c| if c.abs() < 1e-12 { 0.0 } else { c });
             h.limited = true;
             h.range = range;
             h.ref_ = pose.mids[k];
@@ -401,11 +401,11 @@ struct DefaultPose {
 /// every q, not only at the default pose.
 fn default_pose(reference: Quat, joint: &JointDef) -> DefaultPose {
     let mids: Vec<f64> = joint.limits.iter().map(|[lo, hi]| 0.5 * (lo + hi)).collect();
-    let rots: Vec<Quat> = joint.axes.iter().zip(&mids).map(|(&a, &m)| math::axis_angle(math::normalize(a), m)).collect();
-    let quat = math::quat_normalize(rots.iter().fold(reference, |q, r| math::quat_mul(q, *r)));
+    let rots: Vec<Quat> = joint.axes.iter().zip(&mids).map(|(&a, &m)| math::axis_angle(math::normalize_or_keep(a), m)).collect();
+    let quat = math::quat_normalize(rots.iter().fold(reference, |q, r| math::mul_quat(q, *r)));
     let axes = (0..rots.len())
         .map(|k| {
-            let tail = rots[k + 1..].iter().fold(QUAT_IDENTITY, |q, r| math::quat_mul(q, *r));
+            let tail = rots[k + 1..].iter().fold(QUAT_IDENTITY, |q, r| math::mul_quat(q, *r));
             math::quat_rotate(math::quat_conj(tail), joint.axes[k])
         })
         .collect();
@@ -479,12 +479,12 @@ mod tests {
         };
         let pose = default_pose(joint.reference, &joint);
         for q in [[0.3, 0.4], [0.85, 1.1], [0.1, 0.2]] {
-            let brax = math::quat_mul(
-                math::quat_mul(joint.reference, math::axis_angle(joint.axes[0], q[0])),
+            let brax = math::mul_quat(
+                math::mul_quat(joint.reference, math::axis_angle(joint.axes[0], q[0])),
                 math::axis_angle(joint.axes[1], q[1]),
             );
-            let mujoco = math::quat_mul(
-                math::quat_mul(pose.quat, math::axis_angle(pose.axes[0], q[0] - pose.mids[0])),
+            let mujoco = math::mul_quat(
+                math::mul_quat(pose.quat, math::axis_angle(pose.axes[0], q[0] - pose.mids[0])),
                 math::axis_angle(pose.axes[1], q[1] - pose.mids[1]),
             );
             let same = brax.iter().zip(&mujoco).all(|(a, b)| (a - b).abs() < 1e-12);

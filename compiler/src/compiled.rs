@@ -22,7 +22,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::math::{self, Mat3};
+use mxt_math::{self as math, Mat3, MINVAL};
 use crate::scene::{Body, GeomType, InertiaFromGeom, Inertial, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
 
 /// Compiled inertial properties of one body (MuJoCo's body_mass, body_ipos,
@@ -56,8 +56,6 @@ pub struct Compiled {
     pub qpos0: Vec<f64>,
 }
 
-/// MuJoCo's `mjMINVAL`.
-const MINVAL: f64 = 1e-15;
 
 /// Geoms of this mass or less do not take part in a body's inertia (so a
 /// massless decoration next to one real geom leaves the one-geom rule in force).
@@ -401,7 +399,7 @@ pub fn principal_axes(full: [f64; 6]) -> (Vec3, Quat) {
         let cyclic = k != 1;
         let mut g = [half.cos(), 0.0, 0.0, 0.0];
         g[k + 1] = if cyclic { -half.sin() } else { half.sin() };
-        q = math::quat_normalize(math::quat_mul(q, g));
+        q = math::quat_normalize(math::mul_quat(q, g));
     }
     // Sort decreasingly by swapping neighbours (0,1), (1,2), (0,1); each swap
     // is a quarter turn about the remaining axis.
@@ -411,7 +409,7 @@ pub fn principal_axes(full: [f64; 6]) -> (Vec3, Quat) {
             let axis = (j + 2) % 3;
             let mut g = [std::f64::consts::FRAC_1_SQRT_2, 0.0, 0.0, 0.0];
             g[axis + 1] = std::f64::consts::FRAC_1_SQRT_2;
-            q = math::quat_normalize(math::quat_mul(q, g));
+            q = math::quat_normalize(math::mul_quat(q, g));
         }
     }
     (values, q)

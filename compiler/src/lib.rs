@@ -18,7 +18,6 @@ pub mod catalogue;
 pub mod compiled;
 pub mod compose;
 pub mod error;
-pub mod math;
 pub mod mjcf;
 pub mod mtg;
 pub mod scene;

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::compiled::{self, Compiled};
 use crate::error::{Error, Result};
-use crate::math;
+use mxt_math as math;
 use crate::scene::{GeomType, JointType, Quat, Scene, Vec3};
 use crate::task::Metric;
 
@@ -293,7 +293,7 @@ impl Mtg {
                     Feature::Vel => obs.extend(b.linvel.map(|v| v.clamp(-VEL_CLIP, VEL_CLIP))),
                     Feature::Ang => obs.extend(b.angvel),
                     Feature::Rr => {
-                        let q = parent.map_or(b.xquat, |p| math::quat_mul(b.xquat, math::quat_conj(p.xquat)));
+                        let q = parent.map_or(b.xquat, |p| math::mul_quat(b.xquat, math::quat_conj(p.xquat)));
                         obs.extend(exp_map(q));
                     }
                     Feature::Rot => obs.extend(exp_map(b.xquat)),

@@ -15,13 +15,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::task::Task;
 
-/// A 3-vector (MuJoCo's `mjtNum[3]`).
-pub type Vec3 = [f64; 3];
-/// A unit quaternion, MuJoCo order: w, x, y, z.
-pub type Quat = [f64; 4];
-
-/// The identity rotation.
-pub const QUAT_IDENTITY: Quat = [1.0, 0.0, 0.0, 0.0];
+/// 3-vectors, quaternions (w, x, y, z) and the identity rotation, as in `mxt_math`.
+pub use mxt_math::{Quat, Vec3, QUAT_IDENTITY};
 
 /// One world: bodies, actuators, contact rules, options and (optionally) a task.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

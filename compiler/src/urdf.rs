@@ -22,7 +22,7 @@ use std::fmt::Write;
 
 use crate::compiled::{self, Compiled};
 use crate::error::{Error, Result};
-use crate::math;
+use mxt_math as math;
 use crate::scene::{Actuator, Body, GeomType, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
 
 /// Stands for "no limit" in the URDF `velocity` attribute, which URDF requires
@@ -346,7 +346,7 @@ impl Writer<'_> {
             let _ = writeln!(self.out, "    <parent link=\"{prev_link}\"/>");
             let _ = writeln!(self.out, "    <child link=\"{child}\"/>");
             let _ = writeln!(self.out, "    {}", origin(pos, next_quat));
-            let _ = writeln!(self.out, "    <axis xyz=\"{}\"/>", vec3(math::normalize(j.axis)));
+            let _ = writeln!(self.out, "    <axis xyz=\"{}\"/>", vec3(math::normalize_or_keep(j.axis)));
             if j.limited {
                 let _ = writeln!(
                     self.out,
@@ -390,9 +390,9 @@ mod tests {
         for q in [[0.3, -0.5, 0.7, 0.1], [1.0, 0.0, 0.0, 0.0], [0.5f64.sqrt(), 0.0, 0.5f64.sqrt(), 0.0], [0.0, 0.0, 0.0, 1.0]] {
             let q = math::quat_normalize(q);
             let [r, p, y] = quat_to_rpy(q);
-            let back = math::quat_mul(
+            let back = math::mul_quat(
                 math::axis_angle([0.0, 0.0, 1.0], y),
-                math::quat_mul(math::axis_angle([0.0, 1.0, 0.0], p), math::axis_angle([1.0, 0.0, 0.0], r)),
+                math::mul_quat(math::axis_angle([0.0, 1.0, 0.0], p), math::axis_angle([1.0, 0.0, 0.0], r)),
             );
             let (m1, m2) = (math::quat_to_mat(q), math::quat_to_mat(back));
             assert!(m1.iter().zip(&m2).all(|(a, b)| (a - b).abs() < 1e-9), "{q:?}");

@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 
 use mxt_compiler::agent::Agent;
 use mxt_compiler::blueprint::{build_agent, build_agent_from, Family, Missing, MorphSpec, Side};
-use mxt_compiler::math;
+use mxt_math as math;
 use mxt_compiler::scene::{GeomType, JointType, Quat, Scene, Vec3};
 use mxt_compiler::Error;
 
@@ -55,7 +55,7 @@ fn mujoco_fk(scene: &Scene, q: &[f64]) -> Vec<(Vec3, Quat)> {
                 continue;
             }
             let anchor = math::add(pos, math::quat_rotate(quat, j.pos));
-            quat = math::quat_mul(quat, math::axis_angle(j.axis, q[k] - j.ref_));
+            quat = math::mul_quat(quat, math::axis_angle(j.axis, q[k] - j.ref_));
             pos = math::sub(anchor, math::quat_rotate(quat, j.pos));
             k += 1;
         }
@@ -276,11 +276,11 @@ fn brax_leg(torso: Vec3, theta_deg: f64, joints: &[BraxJoint]) -> Vec<(Vec3, Qua
     let mut out = Vec::new();
     let (mut pos, mut rot) = (torso, [1.0, 0.0, 0.0, 0.0]);
     for (k, (off_p, off_c, reference, dofs)) in joints.iter().enumerate() {
-        let reference = if k == 0 { math::quat_mul(rz(theta_deg), *reference) } else { *reference };
-        let local = dofs.iter().fold(reference, |q, (axis, angle)| math::quat_mul(q, math::axis_angle(*axis, *angle)));
+        let reference = if k == 0 { math::mul_quat(rz(theta_deg), *reference) } else { *reference };
+        let local = dofs.iter().fold(reference, |q, (axis, angle)| math::mul_quat(q, math::axis_angle(*axis, *angle)));
         let local_pos = math::sub(*off_p, math::quat_rotate(local, *off_c));
         pos = math::add(pos, math::quat_rotate(rot, local_pos));
-        rot = math::quat_mul(rot, local);
+        rot = math::mul_quat(rot, local);
         out.push((pos, rot));
     }
     out

@@ -6,7 +6,7 @@ mod mtg_common;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use mtg_common::*;
-use mxt_compiler::math;
+use mxt_math as math;
 use mxt_compiler::mtg::{build_mtg, exp_map, BodyState, Feature, Mtg, State};
 
 fn still(xipos: [f64; 3]) -> BodyState {
@@ -158,9 +158,9 @@ fn a_state_of_the_wrong_size_is_an_error() {
 
 #[test]
 fn exp_map_is_axis_times_angle() {
-    let q = math::axis_angle(math::normalize([1.0, -2.0, 0.5]), 2.0);
+    let q = math::axis_angle(math::normalize_or_keep([1.0, -2.0, 0.5]), 2.0);
     let v = exp_map(q);
-    let n = math::normalize([1.0, -2.0, 0.5]);
+    let n = math::normalize_or_keep([1.0, -2.0, 0.5]);
     assert!(close(&v, &math::scale(n, 2.0)));
     assert!(close(&exp_map(q.map(|x| -x)), &v), "q and -q are one rotation");
     assert!(close(&exp_map([1.0, 0.0, 0.0, 0.0]), &[0.0; 3]));

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 
 use mtg_common::*;
 use mxt_compiler::compiled::compile;
-use mxt_compiler::math;
+use mxt_math as math;
 use mxt_compiler::scene::{Geom, GeomType, Joint, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
 use mxt_compiler::urdf::{link_names, sanitize, write_urdf};
 use mxt_compiler::{compose, Error};
@@ -34,10 +34,10 @@ fn mujoco_poses(scene: &Scene, q: &HashMap<String, f64>) -> Vec<(Vec3, Quat)> {
             match j.kind {
                 JointType::Hinge => {
                     let anchor = math::add(pos, math::quat_rotate(quat, j.pos));
-                    quat = math::quat_normalize(math::quat_mul(quat, math::axis_angle(math::normalize(j.axis), v)));
+                    quat = math::quat_normalize(math::mul_quat(quat, math::axis_angle(math::normalize_or_keep(j.axis), v)));
                     pos = math::sub(anchor, math::quat_rotate(quat, j.pos));
                 }
-                JointType::Slide => pos = math::add(pos, math::quat_rotate(quat, math::scale(math::normalize(j.axis), v))),
+                JointType::Slide => pos = math::add(pos, math::quat_rotate(quat, math::scale(math::normalize_or_keep(j.axis), v))),
                 JointType::Free | JointType::Ball => {}
             }
         }
@@ -47,9 +47,9 @@ fn mujoco_poses(scene: &Scene, q: &HashMap<String, f64>) -> Vec<(Vec3, Quat)> {
 }
 
 fn rpy_quat(rpy: [f64; 3]) -> Quat {
-    math::quat_mul(
+    math::mul_quat(
         math::axis_angle([0.0, 0.0, 1.0], rpy[2]),
-        math::quat_mul(math::axis_angle([0.0, 1.0, 0.0], rpy[1]), math::axis_angle([1.0, 0.0, 0.0], rpy[0])),
+        math::mul_quat(math::axis_angle([0.0, 1.0, 0.0], rpy[1]), math::axis_angle([1.0, 0.0, 0.0], rpy[0])),
     )
 }
 
@@ -67,7 +67,7 @@ fn urdf_poses(robot: &urdf_rs::Robot, q: &HashMap<String, f64>) -> HashMap<Strin
             let v = q.get(&j.name).copied().unwrap_or(0.0);
             match j.joint_type {
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    quat = math::quat_mul(quat, math::axis_angle(*j.axis.xyz, v));
+                    quat = math::mul_quat(quat, math::axis_angle(*j.axis.xyz, v));
                 }
                 urdf_rs::JointType::Prismatic => pos = math::add(pos, math::quat_rotate(quat, math::scale(*j.axis.xyz, v))),
                 _ => {}
@@ -220,7 +220,7 @@ fn off_origin_anchors_slides_and_fixed_roots_keep_mujoco_kinematics() {
     let foot = s.body_index("$ Body 4_0").unwrap();
     s.bodies[foot].joints.clear();
     s.bodies[1].joints.clear();
-    s.bodies[1].quat = math::axis_angle(math::normalize([1.0, 1.0, 0.0]), 0.3);
+    s.bodies[1].quat = math::axis_angle(math::normalize_or_keep([1.0, 1.0, 0.0]), 0.3);
     let scene = with_reach(s, &feet, "torso");
     check_kinematics(&scene);
     let robot = parse(&scene);

@@ -512,12 +512,11 @@ fn inertia_tensors(frames: &[f64], inertia: &[f64]) -> Vec<f64> {
     let per = frames.len().checked_div(n).unwrap_or(0);
     let mut out = Vec::with_capacity(9 * n);
     for b in 0..n {
-        let mut r = [0.0; 9];
-        match per {
-            4 => mxt_sim::spatial::quat2mat(&frames[4 * b..4 * b + 4], &mut r),
-            9 => r.copy_from_slice(&frames[9 * b..9 * b + 9]),
+        let r = match per {
+            4 => mxt_math::quat2mat(mxt_math::q4(&frames[4 * b..])),
+            9 => mxt_math::m9(&frames[9 * b..]),
             _ => return vec![f64::NAN; 9 * n],
-        }
+        };
         let i = &inertia[3 * b..3 * b + 3];
         for row in 0..3 {
             for col in 0..3 {

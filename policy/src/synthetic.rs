@@ -8,7 +8,7 @@
 //! targets are a known function, so a trainer that works must fit it.
 
 use mxt_compiler::compose::compile_env;
-use mxt_compiler::math;
+use mxt_math as math;
 use mxt_compiler::mtg::{build_mtg, BodyState, Feature, Layout, Mtg, State};
 use mxt_compiler::scene::{JointType, Scene};
 use mxt_compiler::{Error, Result};
@@ -105,7 +105,7 @@ impl StateSampler {
                     let yaw = math::axis_angle([0.0, 0.0, 1.0], rng.range(-std::f64::consts::PI, std::f64::consts::PI));
                     let a = rng.range(0.0, 2.0 * std::f64::consts::PI);
                     let tilt = math::axis_angle([a.cos(), a.sin(), 0.0], rng.range(0.0, 0.3));
-                    let q = math::quat_mul(yaw, tilt);
+                    let q = math::mul_quat(yaw, tilt);
                     qpos[qa + 3..qa + 7].copy_from_slice(&q);
                     for k in 0..6 {
                         qvel[da + k] = 0.5 * rng.normal();

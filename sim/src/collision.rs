@@ -22,14 +22,30 @@
 mod boxbox;
 mod capsule_box;
 pub mod narrow;
-pub mod vec;
 
 use mxt_compiler::compiled;
 use mxt_compiler::scene::{GeomType, Scene, SimOptions};
 use mxt_compiler::{Error, Result};
+use mxt_math::{add_scaled, col, cross, dot, norm, normalize, sub, Mat3, Vec3};
 
 pub use narrow::{collider, type_rank, Collider, PreContact, PreContacts, MAX_PAIR_CONTACTS};
-pub use vec::make_frame;
+
+/// MuJoCo's contact frame from a normal (row 0) and an optional first
+/// tangent. Without a tangent the frame takes world y (or world z when the
+/// normal is within 60 degrees of y) made orthogonal to the normal; a given
+/// tangent is used as it is (colliders pass unit vectors orthogonal to the
+/// normal) and the third row is `normal x tangent`.
+pub fn make_frame(normal: Vec3, tangent: Option<Vec3>) -> Mat3 {
+    let t = match tangent {
+        Some(t) => t,
+        None => {
+            let guess = if normal[1] > -0.5 && normal[1] < 0.5 { [0.0, 1.0, 0.0] } else { [0.0, 0.0, 1.0] };
+            normalize(add_scaled(guess, normal, -dot(normal, guess)))
+        }
+    };
+    let b = cross(normal, t);
+    [normal[0], normal[1], normal[2], t[0], t[1], t[2], b[0], b[1], b[2]]
+}
 
 /// A geom's type and size (MuJoCo's meaning per type: radius, half-length,
 /// half-sizes).
@@ -830,9 +846,9 @@ fn unsupported(a: String, b: String, ka: GeomType, kb: GeomType) -> Error {
 
 /// The bounding-sphere test (a plane against the other geom's sphere).
 fn bounding_overlap(kind_a: GeomType, rbound_a: f64, pa: &GeomPose, rbound_b: f64, pb: &GeomPose, margin: f64) -> bool {
-    use vec::{col, dot, norm, sub};
+
     if kind_a == GeomType::Plane {
-        return dot(col(&pa.mat, 2), sub(pb.pos, pa.pos)) <= rbound_b + margin;
+        return dot(col(pa.mat, 2), sub(pb.pos, pa.pos)) <= rbound_b + margin;
     }
     norm(sub(pb.pos, pa.pos)) <= rbound_a + rbound_b + margin
 }
@@ -854,11 +870,11 @@ pub fn mix(g1: &GeomContact, g2: &GeomContact) -> PairParams {
     } else {
         condim = g1.condim.max(g2.condim);
         friction = expand([g1.friction[0].max(g2.friction[0]), g1.friction[1].max(g2.friction[1]), g1.friction[2].max(g2.friction[2])]);
-        let w = if g1.solmix < vec::MINVAL && g2.solmix < vec::MINVAL {
+        let w = if g1.solmix < mxt_math::MINVAL && g2.solmix < mxt_math::MINVAL {
             0.5
-        } else if g1.solmix < vec::MINVAL {
+        } else if g1.solmix < mxt_math::MINVAL {
             0.0
-        } else if g2.solmix < vec::MINVAL {
+        } else if g2.solmix < mxt_math::MINVAL {
             1.0
         } else {
             g1.solmix / (g1.solmix + g2.solmix)

@@ -211,8 +211,8 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
                     }
                 }
                 JointType::Ball => {
-                    let mut axis = crate::spatial::quat2vel(&d.qpos[qa..qa + 4], 1.0);
-                    let angle = crate::spatial::normalize3(&mut axis);
+                    let mut axis = mxt_math::quat2vel(mxt_math::q4(&d.qpos[qa..]), 1.0);
+                    let angle = mxt_math::normalize3(&mut axis);
                     let dist = range[0].max(range[1]) - angle;
                     if dist < margin {
                         if let Some(r) = push_row(efc, ConstraintType::LimitJoint, j, dist, margin, 0.0) {

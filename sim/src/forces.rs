@@ -6,7 +6,9 @@ use mxt_compiler::scene::{BiasType, GainType, JointType};
 
 use crate::data::Data;
 use crate::model::{disable, Model, NBIAS, NGAIN};
-use crate::spatial::{cross3, normalize4, sub_quat};
+use mxt_math::{add, cross, normalize4, q4, sub, sub_quat, v3};
+
+use crate::spatial::dot6;
 
 /// Joint springs (towards `qpos_spring`) and dof dampers:
 /// `qfrc_spring`, `qfrc_damper`, and their sum `qfrc_passive`.
@@ -52,9 +54,9 @@ pub fn passive(m: &Model, d: &mut Data) {
 
 #[inline]
 fn ball_spring(d: &mut Data, m: &Model, qa: usize, da: usize, k: f64) {
-    let mut q = [d.qpos[qa], d.qpos[qa + 1], d.qpos[qa + 2], d.qpos[qa + 3]];
+    let mut q = q4(&d.qpos[qa..]);
     normalize4(&mut q);
-    let dif = sub_quat(&q, &m.qpos_spring[qa..qa + 4]);
+    let dif = sub_quat(q, q4(&m.qpos_spring[qa..]));
     for t in 0..3 {
         d.qfrc_spring[da + t] = -k * dif[t];
     }
@@ -163,14 +165,14 @@ pub fn apply_ft(m: &Model, d: &Data, force: &[f64], torque: &[f64], point: &[f64
     }
     // The wrench about the tree's reference point (the root's subtree com).
     let r = m.body_rootid[body];
-    let off = [point[0] - d.subtree_com[3 * r], point[1] - d.subtree_com[3 * r + 1], point[2] - d.subtree_com[3 * r + 2]];
-    let mom = cross3(&off, force);
-    let wrench = [torque[0] + mom[0], torque[1] + mom[1], torque[2] + mom[2], force[0], force[1], force[2]];
+    let off = sub(v3(point), v3(&d.subtree_com[3 * r..]));
+    let mom = add(v3(torque), cross(off, v3(force)));
+    let wrench = [mom[0], mom[1], mom[2], force[0], force[1], force[2]];
     // Walk the dofs that move the body: its own and its ancestors'.
     let mut dof = m.last_dof_of_body(body);
     while dof >= 0 {
         let j = dof as usize;
-        qfrc[j] += crate::spatial::dot6(&d.cdof[6 * j..6 * j + 6], &wrench);
+        qfrc[j] += dot6(&d.cdof[6 * j..6 * j + 6], &wrench);
         dof = m.dof_parentid[j];
     }
 }

@@ -9,7 +9,8 @@
 
 use crate::data::Data;
 use crate::model::Model;
-use crate::spatial::{dot6, mul_inert_vec, MINVAL};
+use crate::spatial::{dot6, mul_inert_vec};
+use mxt_math::MINVAL;
 
 /// Composite inertias (`crb`) and the inertia matrix `qM`, armature included.
 pub fn crb(m: &Model, d: &mut Data) {

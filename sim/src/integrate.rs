@@ -10,7 +10,8 @@ use crate::forces::{effective_ctrl, force_clamped};
 use crate::forward::forward;
 use crate::inertia::{factor_ld, solve_ld};
 use crate::model::{disable, Model, NBIAS, NGAIN};
-use crate::spatial::{cross3, cross_force, dot6, mul_inert_vec, quat_integrate};
+use crate::spatial::{cross_force, dot6, mul_inert_vec};
+use mxt_math::{add, cross, dot, quat_integrate, scale, v3};
 
 /// `qpos <- qpos (+) dt * qvel`: quaternions of ball and free joints rotate by
 /// the body-frame angular velocity, everything else adds.
@@ -23,9 +24,9 @@ pub fn integrate_pos(m: &Model, qpos: &mut [f64], qvel: &[f64], dt: f64) {
                 for k in 0..3 {
                     qpos[qa + k] += dt * qvel[da + k];
                 }
-                quat_integrate(&mut qpos[qa + 3..qa + 7], &qvel[da + 3..da + 6], dt);
+                quat_integrate(&mut qpos[qa + 3..qa + 7], v3(&qvel[da + 3..]), dt);
             }
-            JointType::Ball => quat_integrate(&mut qpos[qa..qa + 4], &qvel[da..da + 3], dt),
+            JointType::Ball => quat_integrate(&mut qpos[qa..qa + 4], v3(&qvel[da..]), dt),
             JointType::Hinge | JointType::Slide => qpos[qa] += dt * qvel[da],
         }
     }
@@ -194,8 +195,8 @@ fn free_bias_deriv(m: &Model, d: &Data, b: usize) -> [[f64; 6]; 6] {
     let inert = &d.crb[10 * b..10 * b + 10];
     let vel = &d.cvel[6 * b..6 * b + 6];
     let iv = mul_inert_vec(inert, vel);
-    let v_lin = [d.qvel[da], d.qvel[da + 1], d.qvel[da + 2]];
-    let w = [vel[0], vel[1], vel[2]];
+    let v_lin = v3(&d.qvel[da..]);
+    let w = v3(vel);
     let mut out = [[0.0; 6]; 6];
     for c in 0..6 {
         let dv = &d.cdof[6 * (da + c)..6 * (da + c) + 6];
@@ -207,10 +208,8 @@ fn free_bias_deriv(m: &Model, d: &Data, b: usize) -> [[f64; 6]; 6] {
         } else {
             [0.0; 3]
         };
-        let dw = [dv[0], dv[1], dv[2]];
-        let t1 = cross3(&dlin, &w);
-        let t2 = cross3(&v_lin, &dw);
-        let dacc = [0.0, 0.0, 0.0, t1[0] + t2[0], t1[1] + t2[1], t1[2] + t2[2]];
+        let t = add(cross(dlin, w), cross(v_lin, v3(dv)));
+        let dacc = [0.0, 0.0, 0.0, t[0], t[1], t[2]];
         let f1 = mul_inert_vec(inert, &dacc);
         let f2 = cross_force(dv, &iv);
         let idv = mul_inert_vec(inert, dv);
@@ -327,16 +326,16 @@ fn rkmk_correct(m: &Model, dvel: &[f64], stage_vel: &mut [f64], h: f64) {
             JointType::Ball => m.jnt_dofadr[j],
             _ => continue,
         };
-        let th = [h * dvel[da], h * dvel[da + 1], h * dvel[da + 2]];
-        let w = [stage_vel[da], stage_vel[da + 1], stage_vel[da + 2]];
-        let t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2];
+        let th = scale(v3(&dvel[da..]), h);
+        let w = v3(&stage_vel[da..]);
+        let t2 = dot(th, th);
         if t2 == 0.0 {
             continue;
         }
         let t = t2.sqrt();
         let c2 = if t < 1e-4 { 1.0 / 12.0 + t2 / 720.0 } else { 1.0 / t2 - (1.0 + t.cos()) / (2.0 * t * t.sin()) };
-        let tw = cross3(&th, &w);
-        let ttw = cross3(&th, &tw);
+        let tw = cross(th, w);
+        let ttw = cross(th, tw);
         for k in 0..3 {
             stage_vel[da + k] = w[k] + RKMK_SIGN * 0.5 * tw[k] + c2 * ttw[k];
         }

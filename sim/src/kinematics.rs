@@ -5,7 +5,9 @@ use mxt_compiler::scene::JointType;
 
 use crate::data::Data;
 use crate::model::Model;
-use crate::spatial::{cross3, inert_com, mat_vec3, mul_quat, normalize4, quat2mat, rot_vec_quat, MINVAL};
+use mxt_math::{add, add_scaled, axis_angle2quat, cross, m9, mat_vec, mul_quat, normalize4, q4, quat2mat, rot_vec_quat, sub, v3, MINVAL};
+
+use crate::spatial::inert_com;
 
 /// Global frames of bodies, joints (anchor and axis), inertial frames, geoms
 /// and sites from `qpos` and the mocap poses.
@@ -24,52 +26,49 @@ pub fn kinematics(m: &Model, d: &mut Data) {
             // A free joint sets the pose directly.
             let jid = jntadr as usize;
             let q = &d.qpos[m.jnt_qposadr[jid]..];
-            xpos = [q[0], q[1], q[2]];
-            xquat = [q[3], q[4], q[5], q[6]];
+            xpos = v3(q);
+            xquat = q4(&q[3..]);
             normalize4(&mut xquat);
             d.xanchor[3 * jid..3 * jid + 3].copy_from_slice(&xpos);
             d.xaxis[3 * jid..3 * jid + 3].copy_from_slice(&m.jnt_axis[3 * jid..3 * jid + 3]);
         } else {
             let pid = m.body_parentid[i];
             let mocap = m.body_mocapid[i];
-            let (bpos, bquat): (&[f64], &[f64]) = if mocap >= 0 {
+            let (bpos, bquat) = if mocap >= 0 {
                 let k = mocap as usize;
-                (&d.mocap_pos[3 * k..3 * k + 3], &d.mocap_quat[4 * k..4 * k + 4])
+                (v3(&d.mocap_pos[3 * k..]), q4(&d.mocap_quat[4 * k..]))
             } else {
-                (&m.body_pos[3 * i..3 * i + 3], &m.body_quat[4 * i..4 * i + 4])
+                (v3(&m.body_pos[3 * i..]), q4(&m.body_quat[4 * i..]))
             };
             if pid > 0 {
-                let p = mat_vec3(&d.xmat[9 * pid..9 * pid + 9], bpos);
-                xpos = [p[0] + d.xpos[3 * pid], p[1] + d.xpos[3 * pid + 1], p[2] + d.xpos[3 * pid + 2]];
-                xquat = mul_quat(&d.xquat[4 * pid..4 * pid + 4], bquat);
+                xpos = add(mat_vec(m9(&d.xmat[9 * pid..]), bpos), v3(&d.xpos[3 * pid..]));
+                xquat = mul_quat(q4(&d.xquat[4 * pid..]), bquat);
             } else {
-                xpos = [bpos[0], bpos[1], bpos[2]];
-                xquat = [bquat[0], bquat[1], bquat[2], bquat[3]];
+                xpos = bpos;
+                xquat = bquat;
             }
             for jid in (jntadr.max(0) as usize)..(jntadr.max(0) as usize + m.body_jntnum[i]) {
                 let qadr = m.jnt_qposadr[jid];
-                let jpos = &m.jnt_pos[3 * jid..3 * jid + 3];
-                let jaxis = &m.jnt_axis[3 * jid..3 * jid + 3];
-                let xaxis = rot_vec_quat(jaxis, &xquat);
-                let a = rot_vec_quat(jpos, &xquat);
-                let xanchor = [a[0] + xpos[0], a[1] + xpos[1], a[2] + xpos[2]];
+                let jpos = v3(&m.jnt_pos[3 * jid..]);
+                let jaxis = v3(&m.jnt_axis[3 * jid..]);
+                let xaxis = rot_vec_quat(jaxis, xquat);
+                let xanchor = add(rot_vec_quat(jpos, xquat), xpos);
                 match m.jnt_type[jid] {
                     JointType::Slide => {
                         let s = d.qpos[qadr] - m.qpos0[qadr];
-                        xpos = [xpos[0] + xaxis[0] * s, xpos[1] + xaxis[1] * s, xpos[2] + xaxis[2] * s];
+                        xpos = add_scaled(xpos, xaxis, s);
                     }
                     kind @ (JointType::Ball | JointType::Hinge) => {
                         let qloc = if kind == JointType::Ball {
-                            let mut q = [d.qpos[qadr], d.qpos[qadr + 1], d.qpos[qadr + 2], d.qpos[qadr + 3]];
+                            let mut q = q4(&d.qpos[qadr..]);
                             normalize4(&mut q);
                             q
                         } else {
-                            crate::spatial::axis_angle2quat(jaxis, d.qpos[qadr] - m.qpos0[qadr])
+                            axis_angle2quat(jaxis, d.qpos[qadr] - m.qpos0[qadr])
                         };
-                        xquat = mul_quat(&xquat, &qloc);
+                        xquat = mul_quat(xquat, qloc);
                         // Rotation about the anchor, not the body origin.
-                        let v = rot_vec_quat(jpos, &xquat);
-                        xpos = [xanchor[0] - v[0], xanchor[1] - v[1], xanchor[2] - v[2]];
+                        xpos = sub(xanchor, rot_vec_quat(jpos, xquat));
                     }
                     JointType::Free => unreachable!("free joints are alone in their body (checked in Model::from_scene)"),
                 }
@@ -80,14 +79,13 @@ pub fn kinematics(m: &Model, d: &mut Data) {
         normalize4(&mut xquat);
         d.xpos[3 * i..3 * i + 3].copy_from_slice(&xpos);
         d.xquat[4 * i..4 * i + 4].copy_from_slice(&xquat);
-        quat2mat(&xquat, &mut d.xmat[9 * i..9 * i + 9]);
+        let xmat = quat2mat(xquat);
+        d.xmat[9 * i..9 * i + 9].copy_from_slice(&xmat);
 
         // Inertial frame.
-        let xmat = &d.xmat[9 * i..9 * i + 9];
-        let p = mat_vec3(xmat, &m.body_ipos[3 * i..3 * i + 3]);
-        d.xipos[3 * i..3 * i + 3].copy_from_slice(&[p[0] + xpos[0], p[1] + xpos[1], p[2] + xpos[2]]);
-        let iq = mul_quat(&xquat, &m.body_iquat[4 * i..4 * i + 4]);
-        quat2mat(&iq, &mut d.ximat[9 * i..9 * i + 9]);
+        d.xipos[3 * i..3 * i + 3].copy_from_slice(&add(mat_vec(xmat, v3(&m.body_ipos[3 * i..])), xpos));
+        let iq = mul_quat(xquat, q4(&m.body_iquat[4 * i..]));
+        d.ximat[9 * i..9 * i + 9].copy_from_slice(&quat2mat(iq));
     }
 
     for g in 0..m.ngeom {
@@ -107,12 +105,8 @@ pub fn kinematics(m: &Model, d: &mut Data) {
 /// Global position and rotation matrix of a frame given in body `b`.
 #[inline]
 fn frame_in_body(d: &Data, b: usize, pos: &[f64], quat: &[f64]) -> ([f64; 3], [f64; 9]) {
-    let p = mat_vec3(&d.xmat[9 * b..9 * b + 9], pos);
-    let xp = [p[0] + d.xpos[3 * b], p[1] + d.xpos[3 * b + 1], p[2] + d.xpos[3 * b + 2]];
-    let q = mul_quat(&d.xquat[4 * b..4 * b + 4], quat);
-    let mut mat = [0.0; 9];
-    quat2mat(&q, &mut mat);
-    (xp, mat)
+    let xp = add(mat_vec(m9(&d.xmat[9 * b..]), v3(pos)), v3(&d.xpos[3 * b..]));
+    (xp, quat2mat(mul_quat(q4(&d.xquat[4 * b..]), q4(quat))))
 }
 
 /// Subtree centres of mass, com-based body inertias (`cinert`) and motion
@@ -147,11 +141,7 @@ pub fn com_pos(m: &Model, d: &mut Data) {
     d.cinert[0..10].fill(0.0);
     for i in 1..m.nbody {
         let r = m.body_rootid[i];
-        let dif = [
-            d.xipos[3 * i] - d.subtree_com[3 * r],
-            d.xipos[3 * i + 1] - d.subtree_com[3 * r + 1],
-            d.xipos[3 * i + 2] - d.subtree_com[3 * r + 2],
-        ];
+        let dif = sub(v3(&d.xipos[3 * i..]), v3(&d.subtree_com[3 * r..]));
         inert_com(&m.body_inertia[3 * i..3 * i + 3], &d.ximat[9 * i..9 * i + 9], &dif, m.body_mass[i], &mut d.cinert[10 * i..10 * i + 10]);
     }
 
@@ -160,29 +150,18 @@ pub fn com_pos(m: &Model, d: &mut Data) {
             continue;
         }
         let r = m.body_rootid[i];
-        let com = [d.subtree_com[3 * r], d.subtree_com[3 * r + 1], d.subtree_com[3 * r + 2]];
+        let com = v3(&d.subtree_com[3 * r..]);
         let j0 = m.body_jntadr[i] as usize;
         for jid in j0..j0 + m.body_jntnum[i] {
             let da = m.jnt_dofadr[jid];
-            let anchor = &d.xanchor[3 * jid..3 * jid + 3];
-            let offset = [com[0] - anchor[0], com[1] - anchor[1], com[2] - anchor[2]];
-            let xmat = [
-                d.xmat[9 * i],
-                d.xmat[9 * i + 1],
-                d.xmat[9 * i + 2],
-                d.xmat[9 * i + 3],
-                d.xmat[9 * i + 4],
-                d.xmat[9 * i + 5],
-                d.xmat[9 * i + 6],
-                d.xmat[9 * i + 7],
-                d.xmat[9 * i + 8],
-            ];
+            let offset = sub(com, v3(&d.xanchor[3 * jid..]));
+            let xmat = m9(&d.xmat[9 * i..]);
             let rot_dofs = |cdof: &mut [f64], first: usize| {
                 // The body frame's axes: the local angular velocity of ball
                 // and free joints is expressed in the child frame.
                 for k in 0..3 {
                     let axis = [xmat[k], xmat[3 + k], xmat[6 + k]];
-                    let lin = cross3(&axis, &offset);
+                    let lin = cross(axis, offset);
                     cdof[6 * (first + k)..6 * (first + k) + 6].copy_from_slice(&[axis[0], axis[1], axis[2], lin[0], lin[1], lin[2]]);
                 }
             };
@@ -201,8 +180,8 @@ pub fn com_pos(m: &Model, d: &mut Data) {
                     d.cdof[6 * da..6 * da + 6].copy_from_slice(&v);
                 }
                 JointType::Hinge => {
-                    let ax = [d.xaxis[3 * jid], d.xaxis[3 * jid + 1], d.xaxis[3 * jid + 2]];
-                    let lin = cross3(&ax, &offset);
+                    let ax = v3(&d.xaxis[3 * jid..]);
+                    let lin = cross(ax, offset);
                     d.cdof[6 * da..6 * da + 6].copy_from_slice(&[ax[0], ax[1], ax[2], lin[0], lin[1], lin[2]]);
                 }
             }

@@ -25,7 +25,7 @@ use crate::data::Data;
 use crate::efc::{ConstraintState, ConstraintType, Efc};
 use crate::inertia::mul_m;
 use crate::model::{disable, Model};
-use crate::spatial::MINVAL;
+use mxt_math::MINVAL;
 use mxt_compiler::scene::Solver;
 
 /// Iterations whose statistics are kept (MuJoCo's `mjNSOLVER`).

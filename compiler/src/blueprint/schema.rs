@@ -12,7 +12,7 @@ use serde::Deserialize;
 
 use super::{Family, Side};
 use crate::error::{Error, Result};
-use crate::math;
+use mxt_math as math;
 use crate::scene::{Quat, Vec3};
 
 /// How the legs of a family are laid out (see `docs/blueprints.md`).
@@ -433,8 +433,8 @@ impl Validator<'_> {
 /// Brax v1 Euler angles (degrees, intrinsic x, then y', then z'') as a quaternion.
 pub fn math_euler(deg: Vec3) -> Quat {
     let [x, y, z] = deg.map(f64::to_radians);
-    let q = math::quat_mul(math::axis_angle([1.0, 0.0, 0.0], x), math::axis_angle([0.0, 1.0, 0.0], y));
-    math::quat_mul(q, math::axis_angle([0.0, 0.0, 1.0], z))
+    let q = math::mul_quat(math::axis_angle([1.0, 0.0, 0.0], x), math::axis_angle([0.0, 1.0, 0.0], y));
+    math::mul_quat(q, math::axis_angle([0.0, 0.0, 1.0], z))
 }
 
 /// The `{name}` placeholders of a name template, or a message when braces do not pair up.

@@ -21,7 +21,7 @@ use self::spec::{apply_actuator, apply_geom, apply_joint, apply_pair, apply_site
 use super::TASK_TEXT_NAME;
 use crate::compiled;
 use crate::error::{Error, Result};
-use crate::math;
+use mxt_math as math;
 use crate::scene::{
     Body, CompilerSettings, Cone, Exclude, Flags, GeomType, InertiaFromGeom, Inertial, Integrator, Jacobian, Joint, JointType, Quat, Scene,
     SimOptions, Solver,
@@ -579,7 +579,7 @@ impl<'a> Reader<'a> {
                     };
                     let r = math::axis_angle(axis, self.angle(e[k]));
                     // Lower case: axes that move with the frame (post-multiply).
-                    q = if c.is_ascii_lowercase() { math::quat_mul(q, r) } else { math::quat_mul(r, q) };
+                    q = if c.is_ascii_lowercase() { math::mul_quat(q, r) } else { math::mul_quat(r, q) };
                 }
                 Ok(q)
             }

@@ -1,7 +1,7 @@
 //! Random scenes for the MJCF tests: canonical (as the reader produces them)
 //! and physically valid (MuJoCo compiles them), drawn from a seed.
 
-use mxt_compiler::math;
+use mxt_math as math;
 use mxt_compiler::scene::*;
 use mxt_compiler::task::{Goal, Metric, ObjectInit, RewardKind, RewardTerm, Sampler, Task};
 
@@ -47,7 +47,7 @@ impl Rng {
             0 => [1.0, 0.0, 0.0],
             1 => [0.0, 1.0, 0.0],
             2 => [0.0, 0.0, -1.0],
-            _ => math::normalize(self.vec3(-1.0, 1.0)),
+            _ => math::normalize_or_keep(self.vec3(-1.0, 1.0)),
         }
     }
     pub fn name(&mut self, prefix: &str, k: usize) -> String {

@@ -11,7 +11,7 @@
 //! than the margin means no contact.
 
 use super::narrow::PreContacts;
-use super::vec::*;
+use mxt_math::*;
 use super::GeomPose;
 
 /// An edge axis must beat the best face axis by this fraction of the face
@@ -20,12 +20,12 @@ const FACE_PREFERENCE: f64 = 0.05;
 
 /// A polygon in the reference face frame: (u, v, height over the face).
 struct Poly {
-    pts: [V3; 8],
+    pts: [Vec3; 8],
     len: usize,
 }
 
 impl Poly {
-    fn push(&mut self, p: V3) {
+    fn push(&mut self, p: Vec3) {
         if self.len < 8 {
             self.pts[self.len] = p;
             self.len += 1;
@@ -48,7 +48,7 @@ impl Poly {
             }
             if ina != inb {
                 let t = fa / (fa - fb);
-                out.push(add_scl(a, sub(b, a), t));
+                out.push(add_scaled(a, sub(b, a), t));
             }
         }
         out
@@ -56,14 +56,14 @@ impl Poly {
 }
 
 pub(crate) fn box_box(b1: &GeomPose, s1: [f64; 3], b2: &GeomPose, s2: [f64; 3], margin: f64, out: &mut PreContacts) {
-    let pos21 = mul_mat_t_vec(&b1.mat, sub(b2.pos, b1.pos));
-    let pos12 = mul_mat_t_vec(&b2.mat, sub(b1.pos, b2.pos));
-    let rot21 = mul_mat_t_mat(&b1.mat, &b2.mat); // box 2's axes (columns) in box 1's frame
-    let rot12 = transpose(&rot21);
-    let ra = abs_mat(&rot21);
-    let rat = transpose(&ra);
-    let plen2 = mul_mat_vec(&ra, s2); // box 2's half extent along box 1's axes
-    let plen1 = mul_mat_vec(&rat, s1);
+    let pos21 = mat_t_vec(b1.mat, sub(b2.pos, b1.pos));
+    let pos12 = mat_t_vec(b2.mat, sub(b1.pos, b2.pos));
+    let rot21 = mat_t_mat(b1.mat, b2.mat); // box 2's axes (columns) in box 1's frame
+    let rot12 = transpose(rot21);
+    let ra = abs_mat(rot21);
+    let rat = transpose(ra);
+    let plen2 = mat_vec(ra, s2); // box 2's half extent along box 1's axes
+    let plen1 = mat_vec(rat, s1);
 
     // Face axes. `code` 0..5: face of box 1 (axis, +3 for the negative side);
     // 6..11: face of box 2; 12..: edge pair.
@@ -86,7 +86,7 @@ pub(crate) fn box_box(b1: &GeomPose, s1: [f64; 3], b2: &GeomPose, s2: [f64; 3], 
     }
 
     // Edge axes: box 1 axis i cross box 2 axis j, in box 1's frame.
-    let mut edge: Option<(usize, usize, V3)> = None;
+    let mut edge: Option<(usize, usize, Vec3)> = None;
     let mut edge_sep = f64::INFINITY;
     for i in 0..3 {
         for j in 0..3 {
@@ -100,7 +100,7 @@ pub(crate) fn box_box(b1: &GeomPose, s1: [f64; 3], b2: &GeomPose, s2: [f64; 3], 
             if len < MINVAL {
                 continue;
             }
-            ax = scl(ax, 1.0 / len);
+            ax = scale(ax, 1.0 / len);
             let along = dot(pos21, ax);
             let mut c3 = 0.0;
             for k in 0..3 {
@@ -117,13 +117,13 @@ pub(crate) fn box_box(b1: &GeomPose, s1: [f64; 3], b2: &GeomPose, s2: [f64; 3], 
             }
             if c3 < edge_sep {
                 edge_sep = c3;
-                edge = Some((i, j, if along < 0.0 { scl(ax, -1.0) } else { ax }));
+                edge = Some((i, j, if along < 0.0 { scale(ax, -1.0) } else { ax }));
             }
         }
     }
     match edge {
         Some((i, j, ax)) if edge_sep < sep - FACE_PREFERENCE * sep.abs() => {
-            edge_contact(b1, s1, b2, s2, i, j, mul_mat_vec(&b1.mat, ax), edge_sep, out)
+            edge_contact(b1, s1, b2, s2, i, j, mat_vec(b1.mat, ax), edge_sep, out)
         }
         _ if code != usize::MAX => face_contacts(b1, s1, b2, s2, code, margin, out),
         _ => {}
@@ -133,19 +133,19 @@ pub(crate) fn box_box(b1: &GeomPose, s1: [f64; 3], b2: &GeomPose, s2: [f64; 3], 
 /// The reference face (of box 1 for codes 0..5, of box 2 for 6..11) and
 /// the face of the other box most opposed to it, clipped to the reference
 /// face rectangle; vertices higher than `margin` over the face are dropped.
-fn face_contacts(b1: &GeomPose, s1: V3, b2: &GeomPose, s2: V3, code: usize, margin: f64, out: &mut PreContacts) {
+fn face_contacts(b1: &GeomPose, s1: Vec3, b2: &GeomPose, s2: Vec3, code: usize, margin: f64, out: &mut PreContacts) {
     let on_box2 = code >= 6;
     let k0 = code % 3;
     let sign = if code % 6 >= 3 { -1.0 } else { 1.0 };
     let (rf, rs, inc, is) = if on_box2 { (b2, s2, b1, s1) } else { (b1, s1, b2, s2) };
     // Outward normal of the reference face, towards the other box.
-    let w = scl(col(&rf.mat, k0), sign);
+    let w = scale(col(rf.mat, k0), sign);
     let (a1, a2) = ((k0 + 1) % 3, (k0 + 2) % 3);
-    let (u, v) = (col(&rf.mat, a1), col(&rf.mat, a2));
+    let (u, v) = (col(rf.mat, a1), col(rf.mat, a2));
     let (hu, hv) = (rs[a1], rs[a2]);
-    let origin = add_scl(rf.pos, w, rs[k0]);
+    let origin = add_scaled(rf.pos, w, rs[k0]);
 
-    let dots = mul_mat_t_vec(&inc.mat, w);
+    let dots = mat_t_vec(inc.mat, w);
     let mut k = 0;
     for i in 1..3 {
         if dots[i].abs() > dots[k].abs() {
@@ -154,17 +154,17 @@ fn face_contacts(b1: &GeomPose, s1: V3, b2: &GeomPose, s2: V3, code: usize, marg
     }
     let side = if dots[k] > 0.0 { -1.0 } else { 1.0 };
     let (i1, i2) = ((k + 1) % 3, (k + 2) % 3);
-    let center = add_scl(inc.pos, col(&inc.mat, k), side * is[k]);
+    let center = add_scaled(inc.pos, col(inc.mat, k), side * is[k]);
     let mut poly = Poly { pts: [[0.0; 3]; 8], len: 0 };
     for (a, b) in [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)] {
-        let q = sub(add_scl(add_scl(center, col(&inc.mat, i1), a * is[i1]), col(&inc.mat, i2), b * is[i2]), origin);
+        let q = sub(add_scaled(add_scaled(center, col(inc.mat, i1), a * is[i1]), col(inc.mat, i2), b * is[i2]), origin);
         poly.push([dot(q, u), dot(q, v), dot(q, w)]);
     }
     let poly = poly.clip(0, hu, 1.0).clip(0, -hu, -1.0).clip(1, hv, 1.0).clip(1, -hv, -1.0);
-    let normal = if on_box2 { scl(w, -1.0) } else { w };
+    let normal = if on_box2 { scale(w, -1.0) } else { w };
     for p in &poly.pts[..poly.len] {
         if p[2] <= margin {
-            let pos = add_scl(add_scl(add_scl(origin, u, p[0]), v, p[1]), w, p[2] / 2.0);
+            let pos = add_scaled(add_scaled(add_scaled(origin, u, p[0]), v, p[1]), w, p[2] / 2.0);
             out.push(p[2], pos, normal, None);
         }
     }
@@ -175,9 +175,9 @@ fn face_contacts(b1: &GeomPose, s1: V3, b2: &GeomPose, s2: V3, code: usize, marg
 /// along axis j farthest against it); the distance is the overlap along the
 /// edge axis.
 #[allow(clippy::too_many_arguments)]
-fn edge_contact(b1: &GeomPose, s1: V3, b2: &GeomPose, s2: V3, i: usize, j: usize, normal: V3, sep: f64, out: &mut PreContacts) {
-    let d1 = mul_mat_t_vec(&b1.mat, normal);
-    let d2 = mul_mat_t_vec(&b2.mat, normal);
+fn edge_contact(b1: &GeomPose, s1: Vec3, b2: &GeomPose, s2: Vec3, i: usize, j: usize, normal: Vec3, sep: f64, out: &mut PreContacts) {
+    let d1 = mat_t_vec(b1.mat, normal);
+    let d2 = mat_t_vec(b2.mat, normal);
     let mut l1 = [0.0; 3];
     let mut l2 = [0.0; 3];
     for k in 0..3 {
@@ -188,9 +188,9 @@ fn edge_contact(b1: &GeomPose, s1: V3, b2: &GeomPose, s2: V3, i: usize, j: usize
             l2[k] = if d2[k] > 0.0 { -s2[k] } else { s2[k] };
         }
     }
-    let e1 = add(b1.pos, mul_mat_vec(&b1.mat, l1));
-    let e2 = add(b2.pos, mul_mat_vec(&b2.mat, l2));
-    let (a1, a2) = (col(&b1.mat, i), col(&b2.mat, j));
+    let e1 = add(b1.pos, mat_vec(b1.mat, l1));
+    let e2 = add(b2.pos, mat_vec(b2.mat, l2));
+    let (a1, a2) = (col(b1.mat, i), col(b2.mat, j));
     let (h1, h2) = (s1[i], s2[j]);
     let d = sub(e1, e2);
     let b = dot(a1, a2);
@@ -200,6 +200,6 @@ fn edge_contact(b1: &GeomPose, s1: V3, b2: &GeomPose, s2: V3, i: usize, j: usize
     let t = ((b * c2 - c1) / den).clamp(-h1, h1);
     let uu = (b * t + c2).clamp(-h2, h2);
     let t = (b * uu - c1).clamp(-h1, h1);
-    let mid = scl(add(add_scl(e1, a1, t), add_scl(e2, a2, uu)), 0.5);
+    let mid = scale(add(add_scaled(e1, a1, t), add_scaled(e2, a2, uu)), 0.5);
     out.push(-sep, mid, normal, None);
 }

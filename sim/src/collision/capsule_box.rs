@@ -12,7 +12,7 @@
 //! `c + ha * t`, `t` in [-1, 1] (`ha` the half axis).
 
 use super::narrow::{sphere_box, PreContacts};
-use super::vec::*;
+use mxt_math::*;
 use super::GeomPose;
 
 /// The feature that gave the closest point.
@@ -41,9 +41,9 @@ fn single_bit(x: usize) -> Option<usize> {
 
 pub(crate) fn capsule_box(cap: &GeomPose, csize: [f64; 3], bx: &GeomPose, s: [f64; 3], margin: f64, out: &mut PreContacts) {
     let (radius, half) = (csize[0], csize[1]);
-    let c = mul_mat_t_vec(&bx.mat, sub(cap.pos, bx.pos));
-    let axis = mul_mat_t_vec(&bx.mat, col(&cap.mat, 2));
-    let ha = scl(axis, half);
+    let c = mat_t_vec(bx.mat, sub(cap.pos, bx.pos));
+    let axis = mat_t_vec(bx.mat, col(cap.mat, 2));
+    let ha = scale(axis, half);
     // Which octant the half axis points into, one bit per positive component.
     let axisdir = (ha[0] > 0.0) as usize + 2 * (ha[1] > 0.0) as usize + 4 * (ha[2] > 0.0) as usize;
 
@@ -56,7 +56,7 @@ pub(crate) fn capsule_box(cap: &GeomPose, csize: [f64; 3], bx: &GeomPose, s: [f6
     // (a) Segment ends against faces: skipped when the end is outside the
     // box along two or more axes (an edge or corner is nearer then).
     for end in [-1.0, 1.0] {
-        let tip = add_scl(c, ha, end);
+        let tip = add_scaled(c, ha, end);
         let mut on_box = tip;
         let mut outside = 0;
         let mut face = None;
@@ -140,7 +140,7 @@ pub(crate) fn capsule_box(cap: &GeomPose, csize: [f64; 3], bx: &GeomPose, s: [f6
                     edge_end = 0;
                 }
             }
-            dif = add_scl(dif, ha, -x2);
+            dif = add_scaled(dif, ha, -x2);
             dif[j] += s[j] * x1;
             let d2 = dot(dif, dif);
             if d2 < best - MINVAL {
@@ -208,7 +208,7 @@ pub(crate) fn capsule_box(cap: &GeomPose, csize: [f64; 3], bx: &GeomPose, s: [f6
             // An end over a face: go towards the other end, stopping where
             // the segment leaves the face's slab.
             let mul = -end;
-            let tip = add_scl(c, ha, -mul);
+            let tip = add_scaled(c, ha, -mul);
             let mut off: f64 = 2.0;
             for i in 0..3 {
                 if i == f {
@@ -226,9 +226,9 @@ pub(crate) fn capsule_box(cap: &GeomPose, csize: [f64; 3], bx: &GeomPose, s: [f6
         }
     };
 
-    let world_axis = col(&cap.mat, 2);
-    sphere_box(add_scl(cap.pos, world_axis, half * seg), radius, bx, s, margin, out);
+    let world_axis = col(cap.mat, 2);
+    sphere_box(add_scaled(cap.pos, world_axis, half * seg), radius, bx, s, margin, out);
     if let Some(off) = second {
-        sphere_box(add_scl(cap.pos, world_axis, half * (seg + off)), radius, bx, s, margin, out);
+        sphere_box(add_scaled(cap.pos, world_axis, half * (seg + off)), radius, bx, s, margin, out);
     }
 }

@@ -10,7 +10,7 @@ use crate::data::Data;
 use crate::efc::{ConstraintState, ConstraintType};
 use crate::inertia::{factor_ld, mul_m, solve_ld, solve_m};
 use crate::model::Model;
-use crate::spatial::MINVAL;
+use mxt_math::MINVAL;
 
 /// Runs Newton (`newton`) or CG from the better of `qacc_warmstart` (when
 /// `warm`) and `qacc_smooth`; leaves forces and states in `ws`.

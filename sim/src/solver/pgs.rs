@@ -9,7 +9,7 @@ use crate::data::Data;
 use crate::efc::{ConstraintState, ConstraintType};
 use crate::inertia::solve_m;
 use crate::model::Model;
-use crate::spatial::MINVAL;
+use mxt_math::MINVAL;
 
 pub(super) fn solve_dual(m: &Model, d: &Data, ws: &mut Workspace, stats: &mut SolverStats, qacc: &mut [f64], warm: bool) {
     let rows = Rows::new(d);
