@@ -19,8 +19,8 @@ pub use schema::{Blueprint, Layout};
 use crate::agent::{Agent, Foot};
 use crate::assets;
 use crate::error::{Error, Result};
-use mxt_math as math;
 use crate::scene::{Actuator, Body, Geom, GeomType, Joint, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
+use mxt_math as math;
 use schema::{JointDef, LegDef};
 
 /// Procedural morphology families.

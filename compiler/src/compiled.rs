@@ -22,8 +22,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use mxt_math::{self as math, Mat3, MINVAL};
 use crate::scene::{Body, GeomType, InertiaFromGeom, Inertial, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
+use mxt_math::{self as math, Mat3, MINVAL};
 
 /// Compiled inertial properties of one body (MuJoCo's body_mass, body_ipos,
 /// body_iquat, body_inertia).
@@ -55,7 +55,6 @@ pub struct Compiled {
     /// MuJoCo's qpos0 (nq).
     pub qpos0: Vec<f64>,
 }
-
 
 /// Geoms of this mass or less do not take part in a body's inertia (so a
 /// massless decoration next to one real geom leaves the one-geom rule in force).

@@ -18,9 +18,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::compiled::{self, Compiled};
 use crate::error::{Error, Result};
-use mxt_math as math;
 use crate::scene::{GeomType, JointType, Quat, Scene, Vec3};
 use crate::task::Metric;
+use mxt_math as math;
 
 pub use ids::LimbClass;
 pub use layout::{Feature, GoalEncoding};

@@ -22,8 +22,8 @@ use std::fmt::Write;
 
 use crate::compiled::{self, Compiled};
 use crate::error::{Error, Result};
-use mxt_math as math;
 use crate::scene::{Actuator, Body, GeomType, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
+use mxt_math as math;
 
 /// Stands for "no limit" in the URDF `velocity` attribute, which URDF requires
 /// and MuJoCo does not have.

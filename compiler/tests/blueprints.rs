@@ -6,9 +6,9 @@ use std::f64::consts::PI;
 
 use mxt_compiler::agent::Agent;
 use mxt_compiler::blueprint::{build_agent, build_agent_from, Family, Missing, MorphSpec, Side};
-use mxt_math as math;
 use mxt_compiler::scene::{GeomType, JointType, Quat, Scene, Vec3};
 use mxt_compiler::Error;
+use mxt_math as math;
 
 const L1: f64 = 0.4428427219390869;
 const L2: f64 = 0.7256854176521301;

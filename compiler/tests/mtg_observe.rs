@@ -6,8 +6,8 @@ mod mtg_common;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use mtg_common::*;
-use mxt_math as math;
 use mxt_compiler::mtg::{build_mtg, exp_map, BodyState, Feature, Mtg, State};
+use mxt_math as math;
 
 fn still(xipos: [f64; 3]) -> BodyState {
     BodyState { xipos, xquat: [1.0, 0.0, 0.0, 0.0], linvel: [0.0; 3], angvel: [0.0; 3] }

@@ -8,10 +8,10 @@ use std::collections::HashMap;
 
 use mtg_common::*;
 use mxt_compiler::compiled::compile;
-use mxt_math as math;
 use mxt_compiler::scene::{Geom, GeomType, Joint, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
 use mxt_compiler::urdf::{link_names, sanitize, write_urdf};
 use mxt_compiler::{compose, Error};
+use mxt_math as math;
 
 fn parse(scene: &Scene) -> urdf_rs::Robot {
     let text = write_urdf(scene).unwrap();

@@ -20,11 +20,11 @@ pub use vec::{episode_seed, BatchObs, EpisodeEnd, VecEnv};
 
 use std::sync::Arc;
 
-use mxt_math as math;
 use mxt_compiler::mtg::{self, BodyState, Mtg, State};
 use mxt_compiler::scene::{JointType, Scene, Vec3};
 use mxt_compiler::task::{Goal, Metric, RewardKind, Sampler, Task};
 use mxt_compiler::{Error, Result};
+use mxt_math as math;
 
 use mxt_sim::physics::Physics;
 use mxt_sim::rng::Rng;

@@ -8,10 +8,10 @@
 //! targets are a known function, so a trainer that works must fit it.
 
 use mxt_compiler::compose::compile_env;
-use mxt_math as math;
 use mxt_compiler::mtg::{build_mtg, BodyState, Feature, Layout, Mtg, State};
 use mxt_compiler::scene::{JointType, Scene};
 use mxt_compiler::{Error, Result};
+use mxt_math as math;
 use mxt_sim::{Data, Model};
 
 use crate::dataset::{Dataset, Sample};

@@ -9,7 +9,8 @@
 use mxt_sim::rng::Rng;
 use mxt_sim::{Data, Model};
 
-const ENVS: [&str; 7] = ["ant_reach_4", "centipede_touch_4", "claw_reach_4", "worm_touch_4", "ant_push_4", "ant_reach_hard_4", "worm_push_4"];
+const ENVS: [&str; 7] =
+    ["ant_reach_4", "centipede_touch_4", "claw_reach_4", "worm_touch_4", "ant_push_4", "ant_reach_hard_4", "worm_push_4"];
 
 /// Orientation forms (quat, axisangle, euler, xyaxes, zaxis, fromto) and a
 /// full inertia, with contacts among capsules, boxes, spheres and a plane.

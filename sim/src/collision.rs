@@ -846,7 +846,6 @@ fn unsupported(a: String, b: String, ka: GeomType, kb: GeomType) -> Error {
 
 /// The bounding-sphere test (a plane against the other geom's sphere).
 fn bounding_overlap(kind_a: GeomType, rbound_a: f64, pa: &GeomPose, rbound_b: f64, pb: &GeomPose, margin: f64) -> bool {
-
     if kind_a == GeomType::Plane {
         return dot(col(pa.mat, 2), sub(pb.pos, pa.pos)) <= rbound_b + margin;
     }

@@ -12,8 +12,8 @@ use serde::Deserialize;
 
 use super::{Family, Side};
 use crate::error::{Error, Result};
-use mxt_math as math;
 use crate::scene::{Quat, Vec3};
+use mxt_math as math;
 
 /// How the legs of a family are laid out (see `docs/blueprints.md`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]

@@ -21,12 +21,12 @@ use self::spec::{apply_actuator, apply_geom, apply_joint, apply_pair, apply_site
 use super::TASK_TEXT_NAME;
 use crate::compiled;
 use crate::error::{Error, Result};
-use mxt_math as math;
 use crate::scene::{
     Body, CompilerSettings, Cone, Exclude, Flags, GeomType, InertiaFromGeom, Inertial, Integrator, Jacobian, Joint, JointType, Quat, Scene,
     SimOptions, Solver,
 };
 use crate::task::Task;
+use mxt_math as math;
 
 /// Include files read at most (a guard against runaway include graphs).
 const MAX_SOURCES: usize = 256;

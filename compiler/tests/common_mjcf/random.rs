@@ -1,9 +1,9 @@
 //! Random scenes for the MJCF tests: canonical (as the reader produces them)
 //! and physically valid (MuJoCo compiles them), drawn from a seed.
 
-use mxt_math as math;
 use mxt_compiler::scene::*;
 use mxt_compiler::task::{Goal, Metric, ObjectInit, RewardKind, RewardTerm, Sampler, Task};
+use mxt_math as math;
 
 /// xorshift64*: small, seedable, no dependency.
 pub struct Rng(u64);

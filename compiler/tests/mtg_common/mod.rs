@@ -2,9 +2,9 @@
 //! with explicit inertials so their compiled mass and inertia are known exactly.
 #![allow(dead_code)]
 
-use mxt_math as math;
 use mxt_compiler::scene::{Actuator, Body, Geom, GeomType, Inertial, Joint, JointType, Quat, Scene, Vec3, QUAT_IDENTITY};
 use mxt_compiler::task::{Goal, Metric, ObjectInit, Sampler, Task};
+use mxt_math as math;
 
 pub const DEG: f64 = std::f64::consts::PI / 180.0;
 

@@ -11,8 +11,8 @@
 //! than the margin means no contact.
 
 use super::narrow::PreContacts;
-use mxt_math::*;
 use super::GeomPose;
+use mxt_math::*;
 
 /// An edge axis must beat the best face axis by this fraction of the face
 /// overlap to be used.

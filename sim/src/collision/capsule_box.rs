@@ -12,8 +12,8 @@
 //! `c + ha * t`, `t` in [-1, 1] (`ha` the half axis).
 
 use super::narrow::{sphere_box, PreContacts};
-use mxt_math::*;
 use super::GeomPose;
+use mxt_math::*;
 
 /// The feature that gave the closest point.
 enum Closest {

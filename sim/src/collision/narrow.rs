@@ -9,9 +9,9 @@
 
 use super::boxbox;
 use super::capsule_box;
-use mxt_math::*;
 use super::{GeomPose, GeomShape};
 use mxt_compiler::scene::GeomType;
+use mxt_math::*;
 
 /// Most contacts one pair can produce (box-box).
 pub const MAX_PAIR_CONTACTS: usize = 8;
