@@ -24,8 +24,8 @@ fn write(dir: &Path, name: &str, bytes: impl AsRef<[u8]>) -> PathBuf {
     p
 }
 
-/// Runs `mxt args` and checks how it ended; returns its stderr.
-fn survives(case: &str, args: &[&str]) -> String {
+/// Runs `mxt args` and checks how it ended; returns its exit code and stderr.
+fn survives(case: &str, args: &[&str]) -> (i32, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_mxt"))
         .args(args)
         .current_dir(tmp())
@@ -52,14 +52,16 @@ fn survives(case: &str, args: &[&str]) -> String {
     }
     assert!(!err.contains("panicked"), "{case}: mxt {args:?} panicked:\n{err}");
     match status.code() {
-        Some(0) => {}
-        Some(1) => assert!(
-            err.lines().any(|l| l.starts_with("error:") && l.len() > "error: ".len()),
-            "{case}: exit 1 without an `error:` message:\n{err}"
-        ),
+        Some(0) => (0, err),
+        Some(1) => {
+            assert!(
+                err.lines().any(|l| l.starts_with("error:") && l.len() > "error: ".len()),
+                "{case}: exit 1 without an `error:` message:\n{err}"
+            );
+            (1, err)
+        }
         other => panic!("{case}: mxt {args:?} ended with {other:?} (signal or abort):\n{err}"),
     }
-    err
 }
 
 /// Deterministic bytes (splitmix64).
@@ -167,10 +169,16 @@ fn model_commands_survive_hostile_models() {
         survives(&case, &["forward", p]);
         survives(&case, &["step", p, "--steps", "3"]);
     }
-    // The good model itself works.
+    // The good model itself works, so the cases above fail for their own reason.
     let good = write(&dir, "good.xml", GOOD);
     let g = good.to_str().expect("utf-8");
-    assert!(survives("good", &["step", g, "--steps", "3"]).is_empty() || true);
+    for cmd in [&["step", g, "--steps", "3"][..], &["forward", g][..], &["import", g, "--out", out][..]] {
+        let (code, err) = survives("good", cmd);
+        assert_eq!(code, 0, "mxt {cmd:?} on the good model failed:\n{err}");
+    }
+    let (code, err) = survives("10,000 free boxes", &["step", models(&dir)[2].1.to_str().expect("utf-8"), "--steps", "1"]);
+    assert_eq!(code, 1, "10,000 free boxes must be refused with the limit named:\n{err}");
+    assert!(err.contains("MAX_CANDIDATES"), "the refusal names the limit:\n{err}");
 }
 
 #[test]
