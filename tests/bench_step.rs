@@ -82,6 +82,10 @@ fn bench_step_json_has_every_figure() {
     let e = &envs[0];
     assert_eq!(e["env"], "ant_reach_4");
     finite_positive(&e["mxt"]["single_sps"], "mxt single");
+    // One world's Data, as `Model::memory_per_world` sizes it: more than its
+    // state alone, far less than a dense all-pairs capacity would need.
+    let mem = finite_positive(&e["mxt"]["memory_per_world"], "memory per world");
+    assert!(mem > 1e3 && mem < 1e8, "memory per world {mem} bytes");
     let batch = e["mxt"]["batch_sps"].as_array().expect("batch");
     assert_eq!(batch.iter().map(|b| b["threads"].as_u64()).collect::<Vec<_>>(), vec![Some(1), Some(2)]);
     for b in batch {

@@ -243,6 +243,7 @@ fn bench_env(name: &str, python: &PathBuf, sz: &Sizes, threads: &[usize], seed: 
             "single_sps": mxt.single,
             "batch_sps": mxt.batch.iter().map(|(t, s)| json!({"threads": t, "sps": s})).collect::<Vec<_>>(),
             "mean_ncon": mxt.mean_ncon, "mean_nefc": mxt.mean_nefc,
+            "memory_per_world": m.memory_per_world(), "ncon_max": m.ncon_max, "nefc_max": m.nefc_max,
             "instabilities": instab,
         },
         "mujoco": mujoco,
@@ -281,6 +282,12 @@ fn print_env(r: &Value, sz: &Sizes) {
         sz.steps,
         sz.rounds
     );
+    println!(
+        "  memory per world: mxt {:.2} MB (one Data, sized for {} contacts and {} constraint rows)",
+        mx["memory_per_world"].as_f64().unwrap_or(f64::NAN) / 1e6,
+        mx["ncon_max"],
+        mx["nefc_max"]
+    );
     if mx["contacts_in_step"].as_bool() == Some(true) {
         println!(
             "  contacts per step: mxt {:.1} (constraint rows {:.1}), MuJoCo {:.1} (rows {:.1})",
@@ -291,7 +298,7 @@ fn print_env(r: &Value, sz: &Sizes) {
         );
     } else {
         println!(
-            "  NOTE: mxt_sim::step has no contacts or constraints yet (Model::ncon_max = 0); MuJoCo and Rapier do ({:.1} contacts, {:.1} rows per step in MuJoCo)",
+            "  NOTE: the scene has no contact pairs in mxt (Model::ncon_max = 0); MuJoCo and Rapier found {:.1} contacts, {:.1} rows per step in MuJoCo",
             mj["mean_ncon"].as_f64().unwrap_or(f64::NAN),
             mj["mean_nefc"].as_f64().unwrap_or(f64::NAN)
         );
