@@ -10,6 +10,7 @@
 mod common;
 
 use common::Oracle;
+use common::{controls, max_abs_diff};
 use mxt_compiler::compose::compile_env;
 use mxt_compiler::mjcf::write_mjcf;
 use mxt_sim::rng::Rng;
@@ -18,21 +19,6 @@ use mxt_sim::{Data, Model};
 /// Per-step tolerance (absolute, qpos and qvel), as tests/contact_trajectory.rs.
 const TRAJ_TOL: f64 = 1e-4;
 const STEPS: usize = 100;
-
-fn controls(m: &Model, rng: &mut Rng) -> Vec<f64> {
-    (0..m.nu)
-        .map(|i| {
-            let (lo, hi) =
-                if m.actuator_ctrllimited[i] { (m.actuator_ctrlrange[2 * i], m.actuator_ctrlrange[2 * i + 1]) } else { (-1.0, 1.0) };
-            rng.range(lo, hi)
-        })
-        .collect()
-}
-
-fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
-}
 
 /// The four edits, applied to mxt's model; returns the edited arrays for the oracle.
 fn edit(m: &mut Model) -> Vec<(&'static str, Vec<f64>)> {

@@ -164,7 +164,9 @@ pub fn find_python() -> Result<PathBuf, String> {
             if std::env::var_os("MXT_ORACLE_PYTHON").is_some() { "is set" } else { "is unset, .venv missing" }
         ));
     }
-    Ok(python)
+    // Absolute, since the server runs in the temporary directory and a
+    // relative program path would be taken from there.
+    std::path::absolute(&python).map_err(|e| format!("MuJoCo oracle: bad path {}: {e}", python.display()))
 }
 
 /// [`find_python`] for tests: panics (failing the test) with its message.

@@ -5,3 +5,23 @@
 pub use mxt_oracle::client as oracle;
 
 pub use oracle::{Contact, Efc, Field, Fields, Model, Oracle};
+
+use mxt_sim::rng::Rng;
+
+/// Seeded controls for one step: uniform in each actuator's `ctrlrange`,
+/// in [-1, 1] where it has none.
+pub fn controls(m: &mxt_sim::Model, rng: &mut Rng) -> Vec<f64> {
+    (0..m.nu)
+        .map(|i| {
+            let (lo, hi) =
+                if m.actuator_ctrllimited[i] { (m.actuator_ctrlrange[2 * i], m.actuator_ctrlrange[2 * i + 1]) } else { (-1.0, 1.0) };
+            rng.range(lo, hi)
+        })
+        .collect()
+}
+
+/// Largest absolute difference of two equally long arrays.
+pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
