@@ -246,9 +246,8 @@ impl VecEnv {
         if actions.len() != self.envs.len() {
             return Err(Error::invalid("vec env", format!("{} actions for {} environments", actions.len(), self.envs.len())));
         }
-        let layout = self.physics.layout().clone();
         for (i, (e, a)) in self.envs.iter().zip(actions).enumerate() {
-            e.ctrl_of(a, &mut self.ctrl[layout.range(Field::Ctrl, i)])?;
+            e.ctrl_of(a, &mut self.ctrl[self.physics.layout().range(Field::Ctrl, i)])?;
         }
         if let Err(e) = self.physics.write(Field::Ctrl, &self.all, &self.ctrl) {
             unreachable!("vec env: controls refused by the batch after their checks: {e}");
@@ -261,7 +260,7 @@ impl VecEnv {
         }
         self.physics.kinematics();
         self.read_view();
-        let view = &self.view;
+        let (layout, view) = (self.physics.layout(), &self.view);
         self.envs
             .par_iter_mut()
             .zip(self.steps.par_iter_mut())
@@ -272,7 +271,7 @@ impl VecEnv {
             .for_each(|(i, ((((env, step), ended), episode), bad))| {
                 *step = match bad.take() {
                     Some(b) => env.diverged(b),
-                    None => env.finish_step(world_view(&layout, view, i)),
+                    None => env.finish_step(world_view(layout, view, i)),
                 };
                 *ended = env.is_done().then(|| EpisodeEnd {
                     index: i,
