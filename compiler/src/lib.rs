@@ -15,13 +15,12 @@ pub mod assets;
 pub mod atomic;
 pub mod blueprint;
 pub mod catalogue;
-pub mod compiled;
 pub mod compose;
-pub mod error;
 pub mod mjcf;
 pub mod mtg;
-pub mod scene;
-pub mod task;
 pub mod urdf;
 
-pub use error::{Error, Result};
+// The IR lives in mxt-scene (the simulator depends on it without the readers
+// and writers); it is re-exported so `mxt_compiler::scene::...` keeps working.
+pub use mxt_scene::{compiled, error, scene, task};
+pub use mxt_scene::{Error, Result};

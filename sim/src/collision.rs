@@ -23,9 +23,9 @@ mod boxbox;
 mod capsule_box;
 pub mod narrow;
 
-use mxt_compiler::compiled;
-use mxt_compiler::scene::{GeomType, Scene, SimOptions};
-use mxt_compiler::{Error, Result};
+use mxt_scene::compiled;
+use mxt_scene::scene::{GeomType, Scene, SimOptions};
+use mxt_scene::{Error, Result};
 use mxt_math::{add_scaled, col, cross, dot, norm, normalize, sub, Mat3, Vec3};
 
 pub use narrow::{collider, type_rank, Collider, PreContact, PreContacts, MAX_PAIR_CONTACTS};
@@ -768,7 +768,7 @@ impl CollisionModel {
 }
 
 /// The parameters of a scene's `<pair>`.
-pub fn scene_pair_params(p: &mxt_compiler::scene::ContactPair) -> PairParams {
+pub fn scene_pair_params(p: &mxt_scene::scene::ContactPair) -> PairParams {
     PairParams {
         condim: p.condim,
         friction: p.friction,

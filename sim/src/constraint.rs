@@ -20,7 +20,7 @@ use crate::collision::{CollisionOptions, ContactOverride};
 use crate::data::Data;
 use crate::efc::{ConstraintType, Efc};
 use crate::model::{disable, enable, Model};
-use mxt_compiler::scene::{Cone, JointType};
+use mxt_scene::scene::{Cone, JointType};
 
 /// MuJoCo's `mjMINVAL`.
 const MINVAL: f64 = 1e-15;
@@ -450,7 +450,7 @@ pub fn reference_constraint(m: &Model, d: &mut Data) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mxt_compiler::scene::{Body, Geom, GeomType, Joint, Scene};
+    use mxt_scene::scene::{Body, Geom, GeomType, Joint, Scene};
 
     #[test]
     fn impedance_runs_from_dmin_to_dmax_continuously() {

@@ -437,7 +437,7 @@ impl Data {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mxt_compiler::scene::{Body, Geom, GeomType, Joint, JointType, Scene};
+    use mxt_scene::scene::{Body, Geom, GeomType, Joint, JointType, Scene};
 
     fn model() -> Model {
         let mut s = Scene::new("t");

@@ -2,7 +2,7 @@
 //! `mj_passive`), `transmission` (`mj_transmission`), `actuation`
 //! (`mj_fwdActuation`), and the Cartesian applied forces.
 
-use mxt_compiler::scene::{BiasType, GainType, JointType};
+use mxt_scene::scene::{BiasType, GainType, JointType};
 
 use crate::data::Data;
 use crate::model::{disable, Model, NBIAS, NGAIN};

@@ -3,7 +3,7 @@
 //! `runge_kutta4` (`mj_RungeKutta(m, d, 4)`), position integration on the
 //! joint manifolds (`integrate_pos`, `mj_integratePos`), and `step`.
 
-use mxt_compiler::scene::{GainType, Integrator, JointType};
+use mxt_scene::scene::{GainType, Integrator, JointType};
 
 use crate::data::Data;
 use crate::forces::{effective_ctrl, force_clamped};
@@ -88,7 +88,7 @@ pub fn deriv_smooth_vel(m: &Model, d: &mut Data) {
     }
     for a in 0..m.nu {
         let mut dvel = 0.0;
-        if m.actuator_biastype[a] == mxt_compiler::scene::BiasType::Affine {
+        if m.actuator_biastype[a] == mxt_scene::scene::BiasType::Affine {
             dvel += m.actuator_biasprm[NBIAS * a + 2];
         }
         if m.actuator_gaintype[a] == GainType::Affine {
@@ -379,7 +379,7 @@ pub fn integrate(m: &Model, d: &mut Data) {
 
 /// [`Model::validate`], then [`step`]: the error instead of a step the
 /// model's options do not allow.
-pub fn try_step(m: &Model, d: &mut Data) -> mxt_compiler::Result<()> {
+pub fn try_step(m: &Model, d: &mut Data) -> mxt_scene::Result<()> {
     m.validate()?;
     step(m, d);
     Ok(())

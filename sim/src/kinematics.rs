@@ -1,7 +1,7 @@
 //! Position stages: `kinematics` (MuJoCo's `mj_kinematics`) and `com_pos`
 //! (`mj_comPos`).
 
-use mxt_compiler::scene::JointType;
+use mxt_scene::scene::JointType;
 
 use crate::data::Data;
 use crate::model::Model;

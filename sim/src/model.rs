@@ -3,9 +3,9 @@
 //! same names and layouts (3 numbers per position, 4 per quaternion, 10 per
 //! actuator parameter vector, ...).
 
-use mxt_compiler::compiled::{self, Compiled};
-use mxt_compiler::scene::{self, BiasType, DynType, GainType, GeomType, Integrator, JointType, Scene};
-use mxt_compiler::{Error, Result};
+use mxt_scene::compiled::{self, Compiled};
+use mxt_scene::scene::{self, BiasType, DynType, GainType, GeomType, Integrator, JointType, Scene};
+use mxt_scene::{Error, Result};
 
 /// MuJoCo's disable bits (`mjtDisableBit`), same values.
 pub mod disable {
@@ -1072,7 +1072,7 @@ model_int_fields!(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mxt_compiler::scene::{Actuator, Body, Geom, Joint};
+    use mxt_scene::scene::{Actuator, Body, Geom, Joint};
 
     fn pendulum() -> Scene {
         let mut s = Scene::new("t");

@@ -554,7 +554,7 @@ impl Physics for CpuPhysics {
 mod tests {
     use super::*;
     use crate::rng::Rng;
-    use mxt_compiler::scene::{Actuator, Body, Geom, GeomType, Joint, JointType, Scene};
+    use mxt_scene::scene::{Actuator, Body, Geom, GeomType, Joint, JointType, Scene};
 
     /// A free torso with two hinged, motorised arms; contacts off so that
     /// the test does not depend on the collision stage.

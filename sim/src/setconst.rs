@@ -14,7 +14,7 @@ use crate::data::Data;
 use crate::inertia::{crb, factor_m, solve_m};
 use crate::kinematics::{com_pos, kinematics};
 use crate::model::Model;
-use mxt_compiler::scene::JointType;
+use mxt_scene::scene::JointType;
 
 /// MuJoCo's `mj_setConst`: recomputes, from the model's current fields,
 /// the subtree masses, the geoms' bounding radii and, at `qpos0`, the mean

@@ -25,7 +25,7 @@ use crate::data::Data;
 use crate::efc::{ConstraintState, ConstraintType, Efc};
 use crate::inertia::mul_m;
 use crate::model::{disable, Model};
-use mxt_compiler::scene::Solver;
+use mxt_scene::scene::Solver;
 use mxt_math::MINVAL;
 
 /// Iterations whose statistics are kept (MuJoCo's `mjNSOLVER`).

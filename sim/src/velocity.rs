@@ -3,7 +3,7 @@
 //! `qfrc_bias` = Coriolis, centrifugal and gravity terms, `mj_rne` without
 //! acceleration).
 
-use mxt_compiler::scene::JointType;
+use mxt_scene::scene::JointType;
 
 use crate::data::Data;
 use crate::model::{disable, Model};

@@ -10,7 +10,7 @@
 use super::boxbox;
 use super::capsule_box;
 use super::{GeomPose, GeomShape};
-use mxt_compiler::scene::GeomType;
+use mxt_scene::scene::GeomType;
 use mxt_math::*;
 
 /// Most contacts one pair can produce (box-box).

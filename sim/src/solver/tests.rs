@@ -3,7 +3,7 @@
 use super::*;
 use crate::efc::Efc;
 use crate::Data;
-use mxt_compiler::scene::{Body, Geom, GeomType, Joint, JointType, Scene};
+use mxt_scene::scene::{Body, Geom, GeomType, Joint, JointType, Scene};
 
 const G: f64 = 9.81;
 
