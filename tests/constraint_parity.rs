@@ -226,7 +226,7 @@ fn compare_now(o: &mut Oracle, om: common::Model, m: &Model, d: &mut Data, what:
             }
             rep.err(name, rel(mine[i], oe.get(theirs)[r]), ROW_TOL, &wher);
         }
-        let ej = (0..m.nv).map(|k| rel(efc.j_row(i)[k], oe.j_at(r, k))).fold(0.0, f64::max);
+        let ej = (0..m.nv).map(|k| rel(efc.j_at(i, k), oe.j_at(r, k))).fold(0.0, f64::max);
         rep.err("efc_J", ej, ROW_TOL, &wher);
     }
 }

@@ -131,12 +131,12 @@ fn take_rows(o: &mut Oracle, h: common::Model, d: &mut Data, nv: usize) -> (comm
     efc.ne = e.ne;
     efc.nf = e.nf;
     efc.nl = e.nl;
-    efc.efc_J[..e.nefc * nv].copy_from_slice(&e.j);
     let (ty, id) = (e.get("efc_type"), e.get("efc_id"));
     for i in 0..e.nefc {
         efc.efc_type[i] = ctype(ty[i], i);
         efc.efc_id[i] = id[i] as usize;
     }
+    assert!(efc.set_rows_dense(&e.j[..e.nefc * nv]));
     for (dst, name) in [
         (&mut efc.efc_D, "efc_D"),
         (&mut efc.efc_R, "efc_R"),
@@ -264,9 +264,7 @@ fn compare(o: &mut Oracle, label: &str, mut scene: Scene, solver: Solver, cone: 
         check_feasible(&here, &d, &d.efc.efc_force[..e.nefc]);
         let mut qfrc = vec![0.0; nv];
         for i in 0..e.nefc {
-            for (q, j) in qfrc.iter_mut().zip(d.efc.j_row(i)) {
-                *q += j * d.efc.efc_force[i];
-            }
+            d.efc.row_add(i, d.efc.efc_force[i], &mut qfrc);
         }
         assert!(qfrc.iter().zip(&d.qfrc_constraint).all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + a.abs())), "{here}: qfrc_constraint");
         match solver {

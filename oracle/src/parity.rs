@@ -149,7 +149,7 @@ pub fn compare_constraints(m: &Model, d: &mut Data, r: &mut dyn Reference, state
     let their_j = &efc.efc_J;
     let ej = {
         let (a, b): (Vec<f64>, Vec<f64>) =
-            pairs.iter().flat_map(|&(i, j)| (0..nv).map(move |k| (e.efc_J[j * nv + k], their_j[i * nv + k]))).unzip();
+            pairs.iter().flat_map(|&(i, j)| (0..nv).map(move |k| (e.j_at(j, k), their_j[i * nv + k]))).unzip();
         rel_err(&a, &b)
     };
     rows.push(Row { stage: "constraint", field: "efc_J", max_rel_err: ej });

@@ -23,10 +23,10 @@ mod boxbox;
 mod capsule_box;
 pub mod narrow;
 
+use mxt_math::{add_scaled, col, cross, dot, norm, normalize, sub, Mat3, Vec3};
 use mxt_scene::compiled;
 use mxt_scene::scene::{GeomType, Scene, SimOptions};
 use mxt_scene::{Error, Result};
-use mxt_math::{add_scaled, col, cross, dot, norm, normalize, sub, Mat3, Vec3};
 
 pub use narrow::{collider, type_rank, Collider, PreContact, PreContacts, MAX_PAIR_CONTACTS};
 

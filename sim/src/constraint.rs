@@ -146,17 +146,83 @@ fn push_row(efc: &mut Efc, kind: ConstraintType, id: usize, pos: f64, margin: f6
     efc.efc_pos[i] = pos;
     efc.efc_margin[i] = margin;
     efc.efc_frictionloss[i] = frictionloss;
-    efc.j_row_mut(i).fill(0.0);
+    efc.efc_J_rownnz[i] = 0;
     Some(i)
 }
 
-/// Component `k` of a contact's Jacobian at dof `i`: `k` 0..3 are the
-/// translations along the frame's normal and tangents, 3..6 the rotations
-/// about them.
+/// The dofs that move exactly one of `b1` and `b2`, ascending, into
+/// `cols`, with the sign of their Jacobian term in `sign` (-1 for `b1`'s,
+/// +1 for `b2`'s); returns how many. The common ancestors' dofs are left
+/// out: their two terms are computed identically and cancel to zero.
+fn contact_chain(m: &Model, b1: usize, b2: usize, cols: &mut [usize], sign: &mut [f64]) -> usize {
+    let (mut d1, mut d2) = (m.last_dof_of_body(b1), m.last_dof_of_body(b2));
+    let mut n = 0;
+    // Dofs are numbered parents first, so walking both chains from the
+    // largest dof down meets the first common ancestor in both at once.
+    while d1 != d2 {
+        if d1 > d2 {
+            (cols[n], sign[n]) = (d1 as usize, -1.0);
+            d1 = m.dof_parentid[d1 as usize];
+        } else {
+            (cols[n], sign[n]) = (d2 as usize, 1.0);
+            d2 = m.dof_parentid[d2 as usize];
+        }
+        n += 1;
+    }
+    cols[..n].reverse();
+    sign[..n].reverse();
+    n
+}
+
+/// The point Jacobian difference of a contact at `point` (MuJoCo's
+/// `mj_jacDifPair`) over the columns `cols` (from [`contact_chain`]):
+/// `jac` holds 6 rows of `stride` (translation x y z, rotation x y z).
+#[allow(clippy::too_many_arguments)]
+fn contact_point_jac(
+    m: &Model,
+    subtree_com: &[f64],
+    cdof: &[f64],
+    b1: usize,
+    b2: usize,
+    point: &[f64; 3],
+    cols: &[usize],
+    sign: &[f64],
+    stride: usize,
+    jac: &mut [f64],
+) {
+    let offset = |body: usize| {
+        let r = m.body_rootid[body];
+        [point[0] - subtree_com[3 * r], point[1] - subtree_com[3 * r + 1], point[2] - subtree_com[3 * r + 2]]
+    };
+    let (off1, off2) = (offset(b1), offset(b2));
+    for (p, (&j, &s)) in cols.iter().zip(sign).enumerate() {
+        let off = if s < 0.0 { &off1 } else { &off2 };
+        let c = &cdof[6 * j..6 * j + 6];
+        let lin = [c[3] + c[1] * off[2] - c[2] * off[1], c[4] + c[2] * off[0] - c[0] * off[2], c[5] + c[0] * off[1] - c[1] * off[0]];
+        for k in 0..3 {
+            jac[k * stride + p] = s * lin[k];
+            jac[(3 + k) * stride + p] = s * c[k];
+        }
+    }
+}
+
+/// Component `k` of a contact's Jacobian at column `p` of `jd` (6 rows of
+/// `stride`): `k` 0..3 are the translations along the frame's normal and
+/// tangents, 3..6 the rotations about them.
 #[inline]
-fn contact_jac(jd: &[f64], nv: usize, frame: &[f64; 9], k: usize, i: usize) -> f64 {
+fn contact_jac(jd: &[f64], stride: usize, frame: &[f64; 9], k: usize, p: usize) -> f64 {
     let (part, r) = if k < 3 { (0, k) } else { (3, k - 3) };
-    frame[3 * r] * jd[part * nv + i] + frame[3 * r + 1] * jd[(part + 1) * nv + i] + frame[3 * r + 2] * jd[(part + 2) * nv + i]
+    frame[3 * r] * jd[part * stride + p] + frame[3 * r + 1] * jd[(part + 1) * stride + p] + frame[3 * r + 2] * jd[(part + 2) * stride + p]
+}
+
+/// Sets row `r` to the columns `cols` with values `value(p)` per column slot.
+fn fill_row(efc: &mut Efc, r: usize, cols: &[usize], value: impl Fn(usize) -> f64) {
+    let (slot_cols, slot_vals) = efc.row_slots_mut(r);
+    for (p, &c) in cols.iter().enumerate() {
+        slot_cols[p] = c;
+        slot_vals[p] = value(p);
+    }
+    efc.efc_J_rownnz[r] = cols.len();
 }
 
 /// The constraint rows (MuJoCo's `mj_makeConstraint`): friction loss of
@@ -182,7 +248,7 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
             let f = m.dof_frictionloss[i];
             if f > 0.0 {
                 if let Some(r) = push_row(efc, ConstraintType::FrictionDof, i, 0.0, 0.0, f) {
-                    efc.j_row_mut(r)[i] = 1.0;
+                    efc.set_row(r, &[i], &[1.0]);
                     efc.nf += 1;
                 }
             }
@@ -204,7 +270,7 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
                         let dist = side * (range[k] - value);
                         if dist < margin {
                             if let Some(r) = push_row(efc, ConstraintType::LimitJoint, j, dist, margin, 0.0) {
-                                efc.j_row_mut(r)[da] = -side;
+                                efc.set_row(r, &[da], &[-side]);
                                 efc.nl += 1;
                             }
                         }
@@ -216,10 +282,7 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
                     let dist = range[0].max(range[1]) - angle;
                     if dist < margin {
                         if let Some(r) = push_row(efc, ConstraintType::LimitJoint, j, dist, margin, 0.0) {
-                            let row = efc.j_row_mut(r);
-                            for k in 0..3 {
-                                row[da + k] = -axis[k];
-                            }
+                            efc.set_row(r, &[da, da + 1, da + 2], &[-axis[0], -axis[1], -axis[2]]);
                             efc.nl += 1;
                         }
                     }
@@ -230,7 +293,12 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
     }
 
     if !m.disabled(disable::CONTACT) {
-        let jd = &mut d.cons_jac;
+        let stride = efc.row_cap;
+        if d.cons_jac.len() < 6 * stride {
+            // Only when a caller replaced `d.efc` with rows of more columns.
+            d.cons_jac.resize(6 * stride, 0.0);
+        }
+        let (jd, cols, sign) = (&mut d.cons_jac, &mut d.cons_cols, &mut d.cons_sign);
         let pyramidal = m.opt.cone == Cone::Pyramidal;
         for ci in 0..d.contact.len() {
             let c = d.contact.as_slice()[ci];
@@ -243,17 +311,22 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
                 efc.overflow += rows;
                 continue;
             }
-            jd.fill(0.0);
             let (b1, b2) = (m.geom_bodyid[c.geom[0]], m.geom_bodyid[c.geom[1]]);
-            add_point_jac(m, &d.subtree_com, &d.cdof, b2, &c.pos, 1.0, jd);
-            add_point_jac(m, &d.subtree_com, &d.cdof, b1, &c.pos, -1.0, jd);
+            let n = contact_chain(m, b1, b2, cols, sign);
+            if n > stride {
+                // Rows narrower than the model's (a caller's replacement): counted as lost.
+                efc.overflow += rows;
+                continue;
+            }
+            contact_point_jac(m, &d.subtree_com, &d.cdof, b1, b2, &c.pos, &cols[..n], &sign[..n], stride, jd);
+            let cols = &cols[..n];
+            // Every row of the contact has the chains' columns; `value(k, p)`
+            // is component k of the frame-rotated Jacobian at column p.
+            let value = |k: usize, p: usize| contact_jac(jd, stride, &c.frame, k, p);
             let adr = efc.nefc;
             if dim == 1 {
                 if let Some(r) = push_row(efc, ConstraintType::ContactFrictionless, ci, c.dist, c.includemargin, 0.0) {
-                    let row = efc.j_row_mut(r);
-                    for (i, x) in row.iter_mut().enumerate() {
-                        *x = contact_jac(jd, nv, &c.frame, 0, i);
-                    }
+                    fill_row(efc, r, cols, |p| value(0, p));
                 }
             } else if pyramidal {
                 // Pyramid edges: normal +- friction times each tangential direction.
@@ -261,10 +334,7 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
                     let f = c.friction[k - 1];
                     for sign in [1.0, -1.0] {
                         if let Some(r) = push_row(efc, ConstraintType::ContactPyramidal, ci, c.dist, c.includemargin, 0.0) {
-                            let row = efc.j_row_mut(r);
-                            for (i, x) in row.iter_mut().enumerate() {
-                                *x = contact_jac(jd, nv, &c.frame, 0, i) + sign * f * contact_jac(jd, nv, &c.frame, k, i);
-                            }
+                            fill_row(efc, r, cols, |p| value(0, p) + sign * f * value(k, p));
                         }
                     }
                 }
@@ -272,10 +342,7 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
                 for k in 0..dim {
                     let (pos, margin) = if k == 0 { (c.dist, c.includemargin) } else { (0.0, 0.0) };
                     if let Some(r) = push_row(efc, ConstraintType::ContactElliptic, ci, pos, margin, 0.0) {
-                        let row = efc.j_row_mut(r);
-                        for (i, x) in row.iter_mut().enumerate() {
-                            *x = contact_jac(jd, nv, &c.frame, k, i);
-                        }
+                        fill_row(efc, r, cols, |p| value(k, p));
                     }
                 }
             }
@@ -435,12 +502,10 @@ fn set_row(
 
 /// MuJoCo's `mj_referenceConstraint` (velocity stage): `efc_vel = J qvel`
 /// and `efc_aref = -B vel - K imp (pos - margin)`.
-pub fn reference_constraint(m: &Model, d: &mut Data) {
-    let nv = m.nv;
+pub fn reference_constraint(_m: &Model, d: &mut Data) {
     let efc = &mut d.efc;
     for i in 0..efc.nefc {
-        let row = &efc.efc_J[i * nv..(i + 1) * nv];
-        let vel: f64 = row.iter().zip(&d.qvel).map(|(a, b)| a * b).sum();
+        let vel = efc.row_dot(i, &d.qvel);
         efc.efc_vel[i] = vel;
         let kbip = &efc.efc_KBIP[4 * i..4 * i + 4];
         efc.efc_aref[i] = -kbip[1] * vel - kbip[0] * kbip[2] * (efc.efc_pos[i] - efc.efc_margin[i]);
@@ -501,7 +566,7 @@ mod tests {
         assert!(types[2..].iter().all(|t| *t == ConstraintType::ContactPyramidal), "{types:?}");
         assert_eq!((d.efc.nf, d.efc.nl), (1, 1));
         // Upper limit violated: dist = 0.1 - 0.3, J = -1.
-        assert!((d.efc.efc_pos[1] + 0.2).abs() < 1e-15 && d.efc.j_row(1)[0] == -1.0);
+        assert!((d.efc.efc_pos[1] + 0.2).abs() < 1e-15 && d.efc.j_at(1, 0) == -1.0);
         assert!(!d.contact.is_empty() && d.efc.efc_R[..d.efc.nefc].iter().all(|&r| r > 0.0));
         assert!(d.efc.nefc <= m.nefc_max && d.contact.len() <= m.ncon_max);
 

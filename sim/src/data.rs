@@ -142,8 +142,11 @@ pub struct Data {
     pub(crate) rk_acc: Vec<f64>,
     pub(crate) rk_dvel: Vec<f64>,
     pub(crate) rk_dacc: Vec<f64>,
-    /// Contact Jacobian difference of the constraint stage (6 x nv).
+    /// Contact Jacobian difference of the constraint stage (6 x
+    /// `Model::efc_row_cap`), its columns and their signs.
     pub(crate) cons_jac: Vec<f64>,
+    pub(crate) cons_cols: Vec<usize>,
+    pub(crate) cons_sign: Vec<f64>,
     /// Scratch of the constraint solvers.
     pub(crate) solver_ws: crate::solver::Workspace,
 }
@@ -235,7 +238,7 @@ impl Data {
             qHDiagInv: vec![0.0; nv],
             qDeriv: vec![0.0; m.nM],
             contact: crate::collision::Contacts::with_capacity(ncon),
-            efc: crate::efc::Efc::with_capacity(nefc, nv),
+            efc: crate::efc::Efc::with_row_cap(nefc, nv, m.efc_row_cap),
             qacc_warmstart: vec![0.0; nv],
             solver_niter: 0,
             solver_stats: crate::solver::SolverStats::new(),
@@ -252,9 +255,12 @@ impl Data {
             rk_acc: vec![0.0; 4 * nv],
             rk_dvel: vec![0.0; nv],
             rk_dacc: vec![0.0; nv],
-            cons_jac: vec![0.0; 6 * nv],
-            solver_ws: crate::solver::Workspace::for_solver(nefc, nv, m.nM, m.opt.solver),
+            cons_jac: vec![0.0; 6 * m.efc_row_cap],
+            cons_cols: vec![0; m.efc_row_cap],
+            cons_sign: vec![0.0; m.efc_row_cap],
+            solver_ws: crate::solver::Workspace::for_solver(nefc, nv, m.efc_row_cap, m.nM, m.opt.solver),
         };
+        d.solver_ws.limit_dense(m.memory_limit.saturating_sub(m.memory_per_world()));
         d.reset(m);
         d
     }
@@ -310,7 +316,7 @@ pub fn buffer_bytes(m: &Model) -> Vec<(&'static str, usize)> {
     let (nq, nv, nu, nb, nj, ng, ns) = (m.nq, m.nv, m.nu, m.nbody, m.njnt, m.ngeom, m.nsite);
     let njmom: usize = m.actuator_momentnum.iter().sum();
     // Counts of f64 per dimension, as allocated in `with_capacities`.
-    let per_nv = 18 + 3 * 6 + 2 * 4;
+    let per_nv = 18 + 2 * 6 + 2 * 4;
     let per_body = 6 + 3 + 4 + 9 + 3 + 9 + 3 + 10 + 10 + 6 + 6 + 6;
     let small = f * (2 * nq + per_nv * nv + per_body * nb + 6 * nj + 12 * ng + 12 * ns + 7 * m.nmocap + 4 * m.nM + 4 * nu + njmom)
         + size_of::<usize>() * (2 * nu + njmom);
@@ -319,9 +325,19 @@ pub fn buffer_bytes(m: &Model) -> Vec<(&'static str, usize)> {
         ("solver_stats", crate::solver::NSOLVER * size_of::<crate::solver::SolverStat>()),
         ("contact (ncon_max contacts)", m.ncon_max * size_of::<crate::collision::Contact>()),
     ];
-    out.extend(crate::efc::Efc::buffer_bytes(m.nefc_max, nv));
-    out.extend(crate::solver::Workspace::buffer_bytes(m.nefc_max, nv, m.nM, m.opt.solver));
+    out.push(("contact Jacobian scratch (6 x efc_row_cap)", m.efc_row_cap * (7 * f + size_of::<usize>())));
+    out.extend(crate::efc::Efc::buffer_bytes(m.nefc_max, m.efc_row_cap));
+    out.extend(crate::solver::Workspace::buffer_bytes(m.nefc_max, nv, m.efc_row_cap, m.nM, m.opt.solver));
     out
+}
+
+/// Bytes one constraint row adds to a `Data` of `m` (its row-sparse
+/// `efc_J`, the row arrays and the solver's per-row scratch), which the
+/// default row capacity rule divides its budget by.
+pub fn efc_row_bytes(m: &Model) -> usize {
+    let total = |v: Vec<(&'static str, usize)>| v.iter().map(|(_, b)| b).sum::<usize>();
+    let ws = |n: usize| total(crate::solver::Workspace::buffer_bytes(n, m.nv, m.efc_row_cap, m.nM, m.opt.solver));
+    total(crate::efc::Efc::buffer_bytes(1, m.efc_row_cap)) + ws(1) - ws(0)
 }
 
 /// Expands a symmetric matrix in `qM`'s tree-sparse layout to dense row-major nv x nv.

@@ -65,13 +65,20 @@ impl ConstraintState {
     }
 }
 
-/// The constraint rows. `efc_J` is dense, row-major `nefc x nv`.
+/// The constraint rows. `efc_J` is row-sparse, as MuJoCo's sparse
+/// Jacobian: row `i` holds `efc_J_rownnz[i]` non-zeros at
+/// `efc_J_rowadr(i) = i * row_cap`, with their columns (ascending) in
+/// `efc_J_colind` and values in `efc_J`. A contact row's columns are the
+/// dofs that move exactly one of its two bodies (the common ancestors'
+/// columns cancel to zero), so a row costs what its chains cost, not `nv`.
 #[derive(Clone, Debug)]
 pub struct Efc {
     /// Most rows held.
     pub capacity: usize,
-    /// Degrees of freedom (row length of `efc_J`).
+    /// Degrees of freedom (the dense width of `efc_J`).
     pub nv: usize,
+    /// Column slots per row (the most non-zeros a row can have).
+    pub row_cap: usize,
     /// Rows in use.
     pub nefc: usize,
     /// Equality rows (first `ne` rows).
@@ -85,6 +92,11 @@ pub struct Efc {
     pub efc_type: Vec<ConstraintType>,
     /// Joint, dof or contact id the row belongs to.
     pub efc_id: Vec<usize>,
+    /// Non-zeros of each row.
+    pub efc_J_rownnz: Vec<usize>,
+    /// Columns of the non-zeros (`row_cap` slots per row, ascending).
+    pub efc_J_colind: Vec<usize>,
+    /// Values of the non-zeros (`row_cap` slots per row).
     pub efc_J: Vec<f64>,
     pub efc_pos: Vec<f64>,
     pub efc_margin: Vec<f64>,
@@ -101,11 +113,20 @@ pub struct Efc {
 }
 
 impl Efc {
-    /// Empty rows for `nv` dofs, holding up to `capacity` rows.
+    /// Empty rows for `nv` dofs, holding up to `capacity` rows of any
+    /// sparsity (`row_cap = nv`).
     pub fn with_capacity(capacity: usize, nv: usize) -> Self {
+        Self::with_row_cap(capacity, nv, nv)
+    }
+
+    /// Empty rows for `nv` dofs, holding up to `capacity` rows of at most
+    /// `row_cap` non-zeros each.
+    pub fn with_row_cap(capacity: usize, nv: usize, row_cap: usize) -> Self {
+        let row_cap = row_cap.min(nv);
         Self {
             capacity,
             nv,
+            row_cap,
             nefc: 0,
             ne: 0,
             nf: 0,
@@ -113,7 +134,9 @@ impl Efc {
             overflow: 0,
             efc_type: vec![ConstraintType::Equality; capacity],
             efc_id: vec![0; capacity],
-            efc_J: vec![0.0; capacity * nv],
+            efc_J_rownnz: vec![0; capacity],
+            efc_J_colind: vec![0; capacity * row_cap],
+            efc_J: vec![0.0; capacity * row_cap],
             efc_pos: vec![0.0; capacity],
             efc_margin: vec![0.0; capacity],
             efc_frictionloss: vec![0.0; capacity],
@@ -128,11 +151,14 @@ impl Efc {
         }
     }
 
-    /// The buffers [`Efc::with_capacity`] allocates, by name, in bytes.
-    pub fn buffer_bytes(capacity: usize, nv: usize) -> Vec<(&'static str, usize)> {
+    /// The buffers [`Efc::with_row_cap`] allocates, by name, in bytes.
+    pub fn buffer_bytes(capacity: usize, row_cap: usize) -> Vec<(&'static str, usize)> {
         use std::mem::size_of;
-        let per_row = size_of::<ConstraintType>() + size_of::<usize>() + size_of::<ConstraintState>() + 14 * size_of::<f64>();
-        vec![("efc_J (nefc_max x nv, dense)", capacity * nv * size_of::<f64>()), ("efc rows", capacity * per_row)]
+        let per_row = size_of::<ConstraintType>() + 2 * size_of::<usize>() + size_of::<ConstraintState>() + 14 * size_of::<f64>();
+        vec![
+            ("efc_J (nefc_max x row_cap, row-sparse)", capacity * row_cap * (size_of::<f64>() + size_of::<usize>())),
+            ("efc rows", capacity * per_row),
+        ]
     }
 
     /// Forgets every row (keeps the storage).
@@ -144,14 +170,108 @@ impl Efc {
         self.overflow = 0;
     }
 
-    /// Row `i` of the Jacobian.
-    pub fn j_row(&self, i: usize) -> &[f64] {
-        &self.efc_J[i * self.nv..(i + 1) * self.nv]
+    /// MuJoCo's `efc_J_rowadr`: where row `i`'s non-zeros start.
+    #[inline]
+    pub fn rowadr(&self, i: usize) -> usize {
+        i * self.row_cap
     }
 
-    /// Row `i` of the Jacobian, writable.
-    pub fn j_row_mut(&mut self, i: usize) -> &mut [f64] {
+    /// Row `i` of the Jacobian: its columns and values.
+    #[inline]
+    pub fn j_row(&self, i: usize) -> (&[usize], &[f64]) {
+        let (a, n) = (i * self.row_cap, self.efc_J_rownnz[i]);
+        (&self.efc_J_colind[a..a + n], &self.efc_J[a..a + n])
+    }
+
+    /// `J_i x`, over the row's non-zeros in column order.
+    #[inline]
+    pub fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let (cols, vals) = self.j_row(i);
+        let mut s = 0.0;
+        for (&c, &v) in cols.iter().zip(vals) {
+            s += v * x[c];
+        }
+        s
+    }
+
+    /// `out += s J_i'`.
+    #[inline]
+    pub fn row_add(&self, i: usize, s: f64, out: &mut [f64]) {
+        let (cols, vals) = self.j_row(i);
+        for (&c, &v) in cols.iter().zip(vals) {
+            out[c] += s * v;
+        }
+    }
+
+    /// Entry `(i, col)` of the Jacobian (0 off the row's non-zeros).
+    pub fn j_at(&self, i: usize, col: usize) -> f64 {
+        let (cols, vals) = self.j_row(i);
+        cols.binary_search(&col).map(|k| vals[k]).unwrap_or(0.0)
+    }
+
+    /// Row `i` as a dense vector of `nv` (into `out`).
+    pub fn j_dense(&self, i: usize, out: &mut [f64]) {
+        out[..self.nv].fill(0.0);
+        let (cols, vals) = self.j_row(i);
+        for (&c, &v) in cols.iter().zip(vals) {
+            out[c] = v;
+        }
+    }
+
+    /// The whole Jacobian, dense `nefc x nv` row-major (for tests and tools;
+    /// allocates).
+    pub fn j_dense_all(&self) -> Vec<f64> {
+        let mut out = vec![0.0; self.nefc * self.nv];
+        for i in 0..self.nefc {
+            self.j_dense(i, &mut out[i * self.nv..(i + 1) * self.nv]);
+        }
+        out
+    }
+
+    /// Sets the first `nefc` rows from a dense `nefc x nv` row-major
+    /// matrix (MuJoCo's dense `efc_J`), keeping each row's non-zeros; the
+    /// rows of one elliptic contact (consecutive `ContactElliptic` rows of
+    /// one `efc_id`, so set `efc_type` and `efc_id` first) get the union of
+    /// their columns, as the solvers expect of them. Returns `false` (rows
+    /// left empty) when a row does not fit `row_cap`.
+    pub fn set_rows_dense(&mut self, dense: &[f64]) -> bool {
         let nv = self.nv;
-        &mut self.efc_J[i * nv..(i + 1) * nv]
+        let mut i = 0;
+        while i < self.nefc {
+            let mut end = i + 1;
+            if self.efc_type[i] == ConstraintType::ContactElliptic {
+                while end < self.nefc && self.efc_type[end] == ConstraintType::ContactElliptic && self.efc_id[end] == self.efc_id[i] {
+                    end += 1;
+                }
+            }
+            let group = &dense[i * nv..end * nv];
+            let cols: Vec<usize> = (0..nv).filter(|&c| (0..end - i).any(|r| group[r * nv + c] != 0.0)).collect();
+            if cols.len() > self.row_cap {
+                self.efc_J_rownnz[..self.nefc].fill(0);
+                return false;
+            }
+            for r in i..end {
+                let vals: Vec<f64> = cols.iter().map(|&c| dense[r * nv + c]).collect();
+                self.set_row(r, &cols, &vals);
+            }
+            i = end;
+        }
+        true
+    }
+
+    /// Sets row `i` to the given columns (ascending) and values.
+    pub fn set_row(&mut self, i: usize, cols: &[usize], vals: &[f64]) {
+        let a = i * self.row_cap;
+        let n = cols.len();
+        self.efc_J_colind[a..a + n].copy_from_slice(cols);
+        self.efc_J[a..a + n].copy_from_slice(vals);
+        self.efc_J_rownnz[i] = n;
+    }
+
+    /// The writable slots of row `i` (`row_cap` columns and values); set
+    /// `efc_J_rownnz[i]` to the number used.
+    pub fn row_slots_mut(&mut self, i: usize) -> (&mut [usize], &mut [f64]) {
+        let a = i * self.row_cap;
+        (&mut self.efc_J_colind[a..a + self.row_cap], &mut self.efc_J[a..a + self.row_cap])
     }
 }

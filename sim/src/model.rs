@@ -249,6 +249,10 @@ pub struct Model {
     /// given, else the exact worst case capped ([`capacity`]). Rows beyond it
     /// are counted in `Data::warning_cnstrfull`.
     pub nefc_max: usize,
+    /// Column slots of a constraint row (`Data::efc` is row-sparse): twice
+    /// the most dofs on one body's ancestor chain, at most `nv`. A contact
+    /// row's columns are the dofs moving exactly one of its two bodies.
+    pub efc_row_cap: usize,
     /// Most bytes one `Data` may take ([`Model::memory_per_world`]);
     /// `Data::try_new` refuses a larger one. `<size memory>` when given,
     /// else [`capacity::DEFAULT_MEMORY`].
@@ -682,9 +686,11 @@ impl crate::collision::CollisionGeoms for Model {
 ///   ([`crate::collision::CollisionTable::max_contacts`]);
 /// - `nefc_max` = `<size njmax>` when given (>= 0), else
 ///   `min(exact_rows, fixed + MAX_ROWS_PER_CONTACT * ncon_max,
-///   max(fixed, EFC_J_BYTES / (8 nv)))`: the exact worst case
-///   ([`crate::constraint::max_rows`]) unless the dense `efc_J` (nefc x nv)
-///   would pass `EFC_J_BYTES`; `fixed` are the friction-loss and limit rows;
+///   max(fixed, EFC_BYTES / row_bytes))`: the exact worst case
+///   ([`crate::constraint::max_rows`]) unless the rows (`row_bytes` each:
+///   the row-sparse `efc_J` of `efc_row_cap` slots and the per-row arrays
+///   of the rows and the solver) would pass `EFC_BYTES`; `fixed` are the
+///   friction-loss and limit rows;
 /// - `memory_limit` = `<size memory>` (bytes, suffix K, M, G, T allowed)
 ///   when given, else `DEFAULT_MEMORY`: `Data::try_new` refuses a `Data`
 ///   larger than this.
@@ -699,8 +705,8 @@ pub mod capacity {
     pub const NCON_PER_GEOM: usize = 8;
     /// Most rows one contact takes (condim 6, pyramidal).
     pub const MAX_ROWS_PER_CONTACT: usize = 10;
-    /// Budget of the dense `efc_J` under the default rule (128 MiB).
-    pub const EFC_J_BYTES: usize = 128 << 20;
+    /// Budget of the constraint rows under the default rule (256 MiB).
+    pub const EFC_BYTES: usize = 256 << 20;
     /// Default most bytes of one `Data` (2 GiB).
     pub const DEFAULT_MEMORY: usize = 2 << 30;
 
@@ -733,12 +739,13 @@ impl Model {
             Some(n) if n >= 0 => n as usize,
             _ => exact_con.min(NCON_FLOOR.max(NCON_PER_GEOM.saturating_mul(self.ngeom))),
         };
+        self.efc_row_cap = self.nv.min(2 * self.max_chain_dofs());
         let exact_rows = crate::constraint::max_rows(self);
         let fixed = crate::constraint::fixed_rows(self);
         self.nefc_max = match size.njmax {
             Some(n) if n >= 0 => n as usize,
             _ => {
-                let budget = fixed.max(EFC_J_BYTES / (8 * self.nv.max(1)));
+                let budget = fixed.max(EFC_BYTES / crate::data::efc_row_bytes(self).max(1));
                 exact_rows.min(fixed.saturating_add(MAX_ROWS_PER_CONTACT.saturating_mul(self.ncon_max))).min(budget)
             }
         };
@@ -747,6 +754,15 @@ impl Model {
             None => DEFAULT_MEMORY,
         };
         Ok(())
+    }
+
+    /// The most dofs on one body's ancestor chain (the dofs that move it).
+    pub fn max_chain_dofs(&self) -> usize {
+        let mut chain = vec![0usize; self.nbody];
+        for b in 1..self.nbody {
+            chain[b] = chain[self.body_parentid[b]] + self.body_dofnum[b];
+        }
+        chain.into_iter().max().unwrap_or(0)
     }
 
     /// Bytes of one `Data` of this model ([`crate::Data::new`] allocates

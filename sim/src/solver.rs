@@ -25,8 +25,8 @@ use crate::data::Data;
 use crate::efc::{ConstraintState, ConstraintType, Efc};
 use crate::inertia::mul_m;
 use crate::model::{disable, Model};
-use mxt_scene::scene::Solver;
 use mxt_math::MINVAL;
+use mxt_scene::scene::Solver;
 
 /// Iterations whose statistics are kept (MuJoCo's `mjNSOLVER`).
 pub const NSOLVER: usize = 200;
@@ -63,12 +63,21 @@ pub struct SolverStats {
     pub cost: f64,
     /// Whether the solve started from `qacc_warmstart` (else from `qacc_smooth` / zero force).
     pub warmstarted: bool,
+    /// Newton: the dofs of the dense Hessian block of the last
+    /// factorization (the trees that active rows couple; 0 when every
+    /// active row lay on one ancestor chain and the tree-sparse factor
+    /// served all dofs).
+    pub dense_dofs: usize,
+    /// Newton: whether a factorization of this solve left the coupling
+    /// rows out of the Hessian because their block would pass
+    /// [`DENSE_MAX_DOFS`].
+    pub partial_hessian: bool,
 }
 
 impl Default for SolverStats {
     /// Empty (allocates nothing, so `std::mem::take` on it in a step is free).
     fn default() -> Self {
-        Self { stat: Vec::new(), niter: 0, start_cost: 0.0, cost: 0.0, warmstarted: false }
+        Self { stat: Vec::new(), niter: 0, start_cost: 0.0, cost: 0.0, warmstarted: false, dense_dofs: 0, partial_hessian: false }
     }
 }
 
@@ -102,20 +111,38 @@ pub struct Workspace {
     grad_prev: Vec<f64>,
     mgrad_prev: Vec<f64>,
     qacc: Vec<f64>,
-    /// Dense Hessian / its Cholesky factor (nv x nv, row-major lower).
+    /// Dense block of the Hessian over the dofs of the trees that active
+    /// rows couple (`nb x nb`, row-major lower) and its Cholesky factor.
+    /// Preallocated for `nv x nv` when that is at most
+    /// [`DENSE_PREALLOC_BYTES`]; else grown when a larger block is first
+    /// needed, up to [`DENSE_MAX_DOFS`].
     h: Vec<f64>,
-    /// The Hessian in `qM`'s tree-sparse layout and its LDL' factor (nM), the
-    /// inverse diagonal (nv), and whether the last factor is this one.
+    /// Size of the dense block of the last factorization (0: none), and
+    /// the largest allowed (see [`DENSE_MAX_DOFS`]).
+    nb: usize,
+    nb_max: usize,
+    /// The dofs of the dense block (ascending) and each dof's position in
+    /// it (`usize::MAX` when outside).
+    blk_dofs: Vec<usize>,
+    blk_pos: Vec<usize>,
+    /// Per dof: the top dof of its tree (the ancestor without a parent),
+    /// and per top dof whether its tree is in the dense block.
+    dof_top: Vec<usize>,
+    tree_coupled: Vec<bool>,
+    /// The Hessian in `qM`'s tree-sparse layout and its LDL' factor (nM),
+    /// and the inverse diagonal (nv); it serves every dof outside the block.
     hs: Vec<f64>,
     hs_dinv: Vec<f64>,
-    h_sparse: bool,
-    /// Per row: its contact's non-zero columns (`nv` slots per row, `pat_len`
-    /// used) and whether they lie on one ancestor chain; set once per solve.
-    pat: Vec<usize>,
-    pat_len: Vec<usize>,
+    /// Per row: whether its columns lie on one ancestor chain; set once per solve.
     pat_chain: Vec<bool>,
-    /// Column indices of a row's non-zeros.
-    nz: Vec<usize>,
+    /// A gathered vector of the dense block (nv).
+    tmp: Vec<f64>,
+    /// One elliptic cone's `H_c J_c` (6 x row_cap).
+    cone_w: Vec<f64>,
+    /// A row's columns split into two chains (positions) and a part's dofs (row_cap each).
+    part: Vec<usize>,
+    part_dofs: Vec<usize>,
+    row_cap: usize,
     /// PGS: M^-1 J' row by row (nefc x nv), the row diagonals of A, and dual vectors.
     minv_jt: Vec<f64>,
     adiag: Vec<f64>,
@@ -125,54 +152,75 @@ pub struct Workspace {
     v6: [f64; 6],
 }
 
+/// Newton's dense Hessian of `nv x nv` is allocated with the `Data` when it
+/// takes at most this (8 MiB, nv <= 1024); larger ones only when a step
+/// couples trees.
+pub const DENSE_PREALLOC_BYTES: usize = 8 << 20;
+/// Most dofs of the dense Hessian block Newton factorizes (its Cholesky
+/// costs `n^3 / 3` per factorization: about a second at 2048). The block
+/// must also fit the model's `memory_limit` beside the `Data`. Beyond
+/// either, the coupling rows' curvature is left out of the Hessian: the
+/// search direction stays a descent direction and the line search exact,
+/// so the solve converges to the same minimum in more iterations, and
+/// [`SolverStats::partial_hessian`] says so.
+pub const DENSE_MAX_DOFS: usize = 2048;
+
 impl Default for Workspace {
     /// Empty (allocates nothing, so `std::mem::take` on it is free).
     fn default() -> Self {
-        Workspace::new(0, 0, 0)
+        Workspace::new(0, 0, 0, 0)
     }
 }
 
 /// Sizes of a [`Workspace`]'s large buffers for a solver: Newton keeps a
-/// dense nv x nv Hessian, the rows' sparsity patterns (nefc x nv) and the
-/// cones' `H J'` (nefc x nv); PGS keeps `M^-1 J'` (nefc x nv); CG none.
-fn dense_sizes(nefc: usize, nv: usize, solver: Solver) -> (usize, usize, usize) {
+/// dense nv x nv Hessian when small (see [`DENSE_PREALLOC_BYTES`]) and one
+/// cone's `H J'` (6 x row_cap); PGS keeps `M^-1 J'` (nefc x nv); CG none.
+fn dense_sizes(nefc: usize, nv: usize, row_cap: usize, solver: Solver) -> (usize, usize, usize) {
     match solver {
-        Solver::Newton => (nv * nv, nefc * nv, nefc * nv),
+        Solver::Newton => {
+            let h = if nv * nv * 8 <= DENSE_PREALLOC_BYTES { nv * nv } else { 0 };
+            (h, 6 * row_cap, 0)
+        }
         Solver::PGS => (0, 0, nefc * nv),
         Solver::CG => (0, 0, 0),
     }
 }
 
 impl Workspace {
-    /// Buffers for `nefc` rows, `nv` dofs and `nm` entries of `qM`, for any solver.
-    pub fn new(nefc: usize, nv: usize, nm: usize) -> Self {
-        Self::for_solver(nefc, nv, nm, Solver::Newton)
+    /// Buffers for `nefc` rows of `row_cap` columns, `nv` dofs and `nm`
+    /// entries of `qM`, for any solver.
+    pub fn new(nefc: usize, nv: usize, row_cap: usize, nm: usize) -> Self {
+        let (h, w, _) = dense_sizes(nefc, nv, row_cap, Solver::Newton);
+        Self::with_sizes(nefc, nv, row_cap, nm, (h, w, nefc * nv))
     }
 
     /// The buffers [`Workspace::for_solver`] allocates, by name, in bytes.
-    pub fn buffer_bytes(nefc: usize, nv: usize, nm: usize, solver: Solver) -> Vec<(&'static str, usize)> {
+    pub fn buffer_bytes(nefc: usize, nv: usize, row_cap: usize, nm: usize, solver: Solver) -> Vec<(&'static str, usize)> {
         use std::mem::size_of;
-        let (h, pat, minv_jt) = dense_sizes(nefc, nv, solver);
+        let (h, w, minv_jt) = dense_sizes(nefc, nv, row_cap, solver);
         let f = size_of::<f64>();
         vec![
-            ("solver_ws.h (Newton's dense nv x nv Hessian)", h * f),
-            ("solver_ws.pat (Newton's row patterns, nefc_max x nv)", pat * size_of::<usize>()),
-            ("solver_ws.minv_jt (nefc_max x nv)", minv_jt * f),
+            ("solver_ws.h (Newton's dense Hessian, preallocated when small)", h * f),
+            ("solver_ws.minv_jt (PGS, nefc_max x nv)", minv_jt * f),
             (
                 "solver_ws rows and vectors",
-                nefc * (6 * f + 2 * size_of::<ConstraintState>() + size_of::<usize>() + 1) + nv * (11 * f + size_of::<usize>()) + nm * f,
+                nefc * (5 * f + 2 * size_of::<ConstraintState>() + 1)
+                    + nv * (12 * f + 3 * size_of::<usize>() + 1)
+                    + nm * f
+                    + w * f
+                    + 2 * row_cap * size_of::<usize>(),
             ),
         ]
     }
 
     /// Buffers for `nefc` rows, `nv` dofs and `nm` entries of `qM`, with
-    /// the dense scratch only `solver` needs (see `dense_sizes`); a later
+    /// the large scratch only `solver` needs (see `dense_sizes`); a later
     /// solve with another solver grows them once.
-    pub fn for_solver(nefc: usize, nv: usize, nm: usize, solver: Solver) -> Self {
-        Self::with_sizes(nefc, nv, nm, dense_sizes(nefc, nv, solver))
+    pub fn for_solver(nefc: usize, nv: usize, row_cap: usize, nm: usize, solver: Solver) -> Self {
+        Self::with_sizes(nefc, nv, row_cap, nm, dense_sizes(nefc, nv, row_cap, solver))
     }
 
-    fn with_sizes(nefc: usize, nv: usize, nm: usize, (h, pat, minv_jt): (usize, usize, usize)) -> Self {
+    fn with_sizes(nefc: usize, nv: usize, row_cap: usize, nm: usize, (h, w, minv_jt): (usize, usize, usize)) -> Self {
         Self {
             nefc,
             nv,
@@ -191,13 +239,20 @@ impl Workspace {
             mgrad_prev: vec![0.0; nv],
             qacc: vec![0.0; nv],
             h: vec![0.0; h],
+            nb: 0,
+            nb_max: DENSE_MAX_DOFS,
+            blk_dofs: vec![0; nv],
+            blk_pos: vec![usize::MAX; nv],
+            dof_top: vec![0; nv],
+            tree_coupled: vec![false; nv],
             hs: vec![0.0; nm],
             hs_dinv: vec![0.0; nv],
-            h_sparse: false,
-            pat: vec![0; pat],
-            pat_len: vec![0; nefc],
             pat_chain: vec![false; nefc],
-            nz: vec![0; nv],
+            tmp: vec![0.0; nv],
+            cone_w: vec![0.0; w],
+            part: vec![0; row_cap],
+            part_dofs: vec![0; row_cap],
+            row_cap,
             minv_jt: vec![0.0; minv_jt],
             adiag: vec![0.0; nefc],
             b: vec![0.0; nefc],
@@ -206,19 +261,32 @@ impl Workspace {
         }
     }
 
+    /// Limits the dense Hessian block to [`DENSE_MAX_DOFS`] and to what
+    /// `spare_bytes` (the memory limit less the `Data`) holds.
+    pub fn limit_dense(&mut self, spare_bytes: usize) {
+        let fit = ((spare_bytes / std::mem::size_of::<f64>()) as f64).sqrt() as usize;
+        self.nb_max = DENSE_MAX_DOFS.min(fit);
+    }
+
     /// Grows the buffers when the rows' capacity exceeds them or `solver`
     /// needs scratch they lack (only when a caller replaced `Data::efc`
     /// with a larger one or changed `opt.solver` after making the `Data`;
     /// never in a normal step). Scratch an earlier solver needed is kept,
     /// so switching back does not grow them again.
-    fn ensure(&mut self, nefc: usize, nv: usize, solver: Solver) {
+    fn ensure(&mut self, nefc: usize, nv: usize, row_cap: usize, solver: Solver) {
         let n = nefc.max(self.nefc);
-        let (h, pat, minv_jt) = dense_sizes(n, nv, solver);
-        if nefc > self.nefc || nv != self.nv || self.h.len() < h || self.pat.len() < pat || self.minv_jt.len() < minv_jt {
-            let (fh, fpat, fminv) = dense_sizes(n, nv, Solver::Newton);
-            let keep = |had: usize, need: usize, full: usize| if had > 0 && nv == self.nv { full } else { need };
-            let sizes = (keep(self.h.len(), h, fh), keep(self.pat.len(), pat, fpat), keep(self.minv_jt.len(), minv_jt, fminv));
-            *self = Workspace::with_sizes(n, nv, self.hs.len(), sizes);
+        let rc = row_cap.max(self.row_cap);
+        let (h, w, minv_jt) = dense_sizes(n, nv, rc, solver);
+        let same = nv == self.nv;
+        if nefc > self.nefc || !same || row_cap > self.row_cap || self.h.len() < h || self.cone_w.len() < w || self.minv_jt.len() < minv_jt
+        {
+            let (nh, nw, _) = dense_sizes(n, nv, rc, Solver::Newton);
+            let (_, _, pm) = dense_sizes(n, nv, rc, Solver::PGS);
+            let keep = |had: usize, need: usize, full: usize| if had > 0 && same { full.max(need).max(had) } else { need };
+            let sizes = (keep(self.h.len(), h, nh), keep(self.cone_w.len(), w, nw), keep(self.minv_jt.len(), minv_jt, pm));
+            let nb_max = self.nb_max;
+            *self = Workspace::with_sizes(n, nv, rc, self.hs.len(), sizes);
+            self.nb_max = nb_max;
         }
     }
 }
@@ -245,7 +313,7 @@ impl<'a> Rows<'a> {
     /// `out = J x`.
     fn mul_j(&self, x: &[f64], out: &mut [f64]) {
         for (i, o) in out[..self.nefc].iter_mut().enumerate() {
-            *o = dot(self.efc.j_row(i), x);
+            *o = self.efc.row_dot(i, x);
         }
     }
 
@@ -255,9 +323,7 @@ impl<'a> Rows<'a> {
         for i in 0..self.nefc {
             let fi = f[i];
             if fi != 0.0 {
-                for (o, j) in out.iter_mut().zip(self.efc.j_row(i)) {
-                    *o += fi * j;
-                }
+                self.efc.row_add(i, fi, out);
             }
         }
     }
@@ -502,7 +568,7 @@ pub fn solve(m: &Model, d: &mut Data) {
         return;
     }
     let mut ws = std::mem::take(&mut d.solver_ws);
-    ws.ensure(d.efc.capacity.max(nefc), nv, m.opt.solver);
+    ws.ensure(d.efc.capacity.max(nefc), nv, d.efc.row_cap, m.opt.solver);
     let mut stats = std::mem::take(&mut d.solver_stats);
     let warm = !m.disabled(disable::WARMSTART);
     let mut qacc = std::mem::take(&mut d.qacc);

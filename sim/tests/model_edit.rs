@@ -219,24 +219,27 @@ pub fn boxes(n: usize) -> Scene {
 }
 
 #[test]
-fn three_thousand_boxes_fit_a_few_hundred_megabytes() {
+fn three_thousand_boxes_fit_a_few_hundred_megabytes_with_every_solver() {
+    for solver in [Solver::Newton, Solver::CG] {
+        let mut s = boxes(3000);
+        s.option.solver = solver;
+        let m = Model::from_scene(&s).expect("model");
+        assert!(m.ncon_max < m.collision.max_contacts() && m.ncon_max >= 3000 * 4, "ncon_max {}", m.ncon_max);
+        // The row-sparse efc_J: a box's rows hold its 6 dofs (12 for box-box),
+        // so the four pyramidal rows of each of 4 contacts per box all fit.
+        assert_eq!(m.efc_row_cap, 12);
+        assert!(m.nefc_max >= 3000 * 4 * 4, "nefc_max {}", m.nefc_max);
+        let bytes = m.memory_per_world();
+        assert!(bytes < 400 << 20, "{solver:?}: {bytes} bytes");
+        let d = Data::try_new(&m).expect("fits");
+        assert_eq!(d.efc.capacity, m.nefc_max);
+    }
+    // Under a `<size memory>` smaller than one Data: refused, the largest buffer named.
     let mut s = boxes(3000);
-    // Newton's dense nv x nv Hessian alone would be 2.6 GB at nv = 18000.
-    s.option.solver = Solver::CG;
+    s.size.memory = Some("16M".into());
     let m = Model::from_scene(&s).expect("model");
-    assert!(m.ncon_max < m.collision.max_contacts() && m.ncon_max >= 3000 * 4, "ncon_max {}", m.ncon_max);
-    assert!(m.nefc_max * m.nv * 8 <= mxt_sim::model::capacity::EFC_J_BYTES);
-    let bytes = m.memory_per_world();
-    assert!(bytes < 400 << 20, "{bytes} bytes");
-    let d = Data::try_new(&m).expect("fits");
-    assert_eq!(d.efc.capacity, m.nefc_max);
-
-    // With Newton, the Hessian is over the default limit: refused, named.
-    let mut s = boxes(3000);
-    s.option.solver = Solver::Newton;
-    let m = Model::from_scene(&s).expect("model");
-    let e = Data::try_new(&m).expect_err("Newton's Hessian is too big").to_string();
-    assert!(e.contains("solver_ws.h") && e.contains("memory_limit"), "{e}");
+    let e = Data::try_new(&m).expect_err("over the limit").to_string();
+    assert!(e.contains("memory_limit") && e.contains("16777216"), "{e}");
 }
 
 #[test]

@@ -10,8 +10,8 @@
 use super::boxbox;
 use super::capsule_box;
 use super::{GeomPose, GeomShape};
-use mxt_scene::scene::GeomType;
 use mxt_math::*;
+use mxt_scene::scene::GeomType;
 
 /// Most contacts one pair can produce (box-box).
 pub const MAX_PAIR_CONTACTS: usize = 8;

@@ -7,7 +7,7 @@ use super::{
     Zone,
 };
 use crate::data::Data;
-use crate::efc::{ConstraintState, ConstraintType};
+use crate::efc::{ConstraintState, ConstraintType, Efc};
 use crate::inertia::{factor_ld, mul_m, solve_ld, solve_m};
 use crate::model::Model;
 use mxt_math::MINVAL;
@@ -37,11 +37,13 @@ pub(super) fn solve_primal(m: &Model, d: &Data, ws: &mut Workspace, stats: &mut 
         }
     }
     stats.start_cost = cost;
+    stats.dense_dofs = 0;
+    stats.partial_hessian = false;
     gradient(d, &rows, ws);
     if newton {
         row_patterns(m, &rows, ws);
-        hessian(m, d, &rows, ws);
-        precondition_newton(m, ws, nv);
+        hessian(m, d, &rows, ws, stats);
+        precondition_newton(m, ws);
     } else {
         ws.mgrad.copy_from_slice(&ws.grad);
         solve_m(m, d, &mut ws.mgrad);
@@ -85,10 +87,10 @@ pub(super) fn solve_primal(m: &Model, d: &Data, ws: &mut Workspace, stats: &mut 
             // The Hessian depends on the states, and on the iterate for cone rows.
             let cones = (0..rows.nefc).any(|i| ws.state[i] == ConstraintState::Cone);
             if nchange > 0 || cones {
-                hessian(m, d, &rows, ws);
+                hessian(m, d, &rows, ws, stats);
                 stat.nupdate = 1;
             }
-            precondition_newton(m, ws, nv);
+            precondition_newton(m, ws);
             for k in 0..nv {
                 ws.search[k] = -ws.mgrad[k];
             }
@@ -129,131 +131,172 @@ fn gradient(d: &Data, rows: &Rows, ws: &mut Workspace) {
     }
 }
 
-/// `mgrad = H^-1 grad` with the factor in `ws.h`.
-fn precondition_newton(m: &Model, ws: &mut Workspace, nv: usize) {
+/// `mgrad = H^-1 grad`: the tree-sparse factor for every dof, then the
+/// dense block's factor for the dofs of the coupled trees.
+fn precondition_newton(m: &Model, ws: &mut Workspace) {
     ws.mgrad.copy_from_slice(&ws.grad);
-    if ws.h_sparse {
-        solve_ld(m, &ws.hs, &ws.hs_dinv, &mut ws.mgrad);
-    } else {
-        chol_solve(&ws.h, nv, &mut ws.mgrad);
+    solve_ld(m, &ws.hs, &ws.hs_dinv, &mut ws.mgrad);
+    let nb = ws.nb;
+    if nb > 0 {
+        for p in 0..nb {
+            ws.tmp[p] = ws.grad[ws.blk_dofs[p]];
+        }
+        chol_solve(&ws.h, nb, &mut ws.tmp[..nb]);
+        for p in 0..nb {
+            ws.mgrad[ws.blk_dofs[p]] = ws.tmp[p];
+        }
     }
 }
 
-/// Builds `H = M + J' D J` (active rows) + `J_c' H_c J_c` (cones in their middle
-/// zone) in `ws.h` and factorizes it (lower Cholesky, in place).
-fn hessian(m: &Model, d: &Data, rows: &Rows, ws: &mut Workspace) {
-    if tree_sparse(rows, ws) {
-        hessian_sparse(m, d, rows, ws);
-        ws.h_sparse = true;
+/// Whether row `i` enters the Hessian (quadratic, or a cone in its middle zone).
+#[inline]
+fn active(ws: &Workspace, i: usize) -> bool {
+    matches!(ws.state[i], ConstraintState::Quadratic | ConstraintState::Cone)
+}
+
+/// Builds and factorizes `H = M + J' D J` (active rows) + `J_c' H_c J_c`
+/// (cones in their middle zone). A row whose columns lie on one ancestor
+/// chain (a body against the world, a limit, friction loss) adds to `H`
+/// only where `qM` has entries, so those rows go into `qM`'s tree-sparse
+/// layout, factorized by the same LDL' as `qM` (`ws.hs`). A row between two
+/// trees (or two branches of one) couples them: the trees it touches form
+/// one dense block (`ws.h`, Cholesky) holding their `M` and every active
+/// row on them; the tree-sparse factor still serves the other dofs. A
+/// block over `ws.nb_max` is not formed: each coupling row then adds only
+/// its two chains' own terms to the tree-sparse factor (block Jacobi over
+/// the chains), and the search direction is an inexact Newton step.
+fn hessian(m: &Model, d: &Data, rows: &Rows, ws: &mut Workspace, stats: &mut SolverStats) {
+    ws.nb = 0;
+    if (0..rows.nefc).all(|i| !active(ws, i) || ws.pat_chain[i]) {
+        hessian_sparse(m, d, rows, ws, false);
         return;
     }
-    ws.h_sparse = false;
     let nv = m.nv;
-    ws.h[..nv * nv].fill(0.0);
-    for i in 0..nv {
+    for j in 0..nv {
+        let p = m.dof_parentid[j];
+        ws.dof_top[j] = if p < 0 { j } else { ws.dof_top[p as usize] };
+    }
+    ws.tree_coupled.fill(false);
+    let efc = rows.efc;
+    for i in 0..rows.nefc {
+        if active(ws, i) && !ws.pat_chain[i] {
+            for &c in efc.j_row(i).0 {
+                ws.tree_coupled[ws.dof_top[c]] = true;
+            }
+        }
+    }
+    let mut nb = 0;
+    for j in 0..nv {
+        if ws.tree_coupled[ws.dof_top[j]] {
+            ws.blk_pos[j] = nb;
+            ws.blk_dofs[nb] = j;
+            nb += 1;
+        } else {
+            ws.blk_pos[j] = usize::MAX;
+        }
+    }
+    if nb > ws.nb_max {
+        // Inexact Newton: the coupling rows' cross-tree curvature is left out.
+        stats.partial_hessian = true;
+        hessian_sparse(m, d, rows, ws, true);
+        return;
+    }
+    hessian_sparse(m, d, rows, ws, false);
+    if ws.h.len() < nb * nb {
+        ws.h.resize(nb * nb, 0.0);
+    }
+    ws.nb = nb;
+    stats.dense_dofs = nb;
+    let (h, pos) = (&mut ws.h[..nb * nb], &ws.blk_pos);
+    h.fill(0.0);
+    for p in 0..nb {
+        let i = ws.blk_dofs[p];
         let mut adr = m.dof_Madr[i];
-        ws.h[i * nv + i] = d.qM[adr];
+        h[p * nb + p] = d.qM[adr];
         let mut j = m.dof_parentid[i];
         while j >= 0 {
             adr += 1;
-            ws.h[i * nv + j as usize] = d.qM[adr];
+            h[p * nb + pos[j as usize]] = d.qM[adr];
             j = m.dof_parentid[j as usize];
         }
     }
-    let efc = rows.efc;
     let mut i = 0;
     while i < rows.nefc {
+        let in_block = efc.efc_J_rownnz[i] > 0 && ws.blk_pos[efc.j_row(i).0[0]] != usize::MAX;
         if is_elliptic(efc, i) && ws.state[i] == ConstraintState::Cone {
-            // Lower triangle of J_c' H_c J_c.
-            let dim = cone_weights(rows, i, ws);
-            for a in 0..dim {
-                let ja = efc.j_row(i + a);
-                for r in 0..nv {
-                    if ja[r] == 0.0 {
-                        continue;
-                    }
-                    for c in 0..=r {
-                        ws.h[r * nv + c] += ja[r] * ws.minv_jt[a * nv + c];
+            let dim = rows.cone(i).0;
+            if in_block {
+                // Lower triangle of J_c' H_c J_c.
+                cone_weights(rows, i, ws);
+                let (cols, _) = efc.j_row(i);
+                let n = cols.len();
+                for a in 0..dim {
+                    let va = efc.j_row(i + a).1;
+                    for pr in 0..n {
+                        if va[pr] == 0.0 {
+                            continue;
+                        }
+                        let r = ws.blk_pos[cols[pr]];
+                        for pc in 0..=pr {
+                            ws.h[r * nb + ws.blk_pos[cols[pc]]] += va[pr] * ws.cone_w[a * ws.row_cap + pc];
+                        }
                     }
                 }
             }
             i += dim;
             continue;
         }
-        if ws.state[i] == ConstraintState::Quadratic {
-            let row = efc.j_row(i);
-            let mut nnz = 0;
-            for (k, &x) in row.iter().enumerate() {
-                if x != 0.0 {
-                    ws.nz[nnz] = k;
-                    nnz += 1;
-                }
-            }
+        if in_block && ws.state[i] == ConstraintState::Quadratic {
+            let (cols, vals) = efc.j_row(i);
             let di = efc.efc_D[i];
-            for a in 0..nnz {
-                let r = ws.nz[a];
-                let s = di * row[r];
-                for &c in &ws.nz[..=a] {
-                    ws.h[r * nv + c] += s * row[c];
+            for a in 0..cols.len() {
+                if vals[a] == 0.0 {
+                    continue;
+                }
+                let r = ws.blk_pos[cols[a]];
+                let s = di * vals[a];
+                for b in 0..=a {
+                    if vals[b] != 0.0 {
+                        ws.h[r * nb + ws.blk_pos[cols[b]]] += s * vals[b];
+                    }
                 }
             }
         }
         i += 1;
     }
-    cholesky(&mut ws.h, nv);
+    cholesky(&mut ws.h[..nb * nb], nb);
 }
 
 /// For the elliptic contact whose rows start at `i`: its cone Hessian `H_c`
-/// into `ws.blk` and `W = H_c J_c` (dim x nv, row by row) into `ws.minv_jt`.
-/// Returns the cone's dimension.
+/// into `ws.blk` and `W = H_c J_c` over the contact's columns (dim x
+/// row_cap, row by row) into `ws.cone_w`. Returns the cone's dimension.
 fn cone_weights(rows: &Rows, i: usize, ws: &mut Workspace) -> usize {
-    let (efc, nv) = (rows.efc, rows.nv);
+    let efc = rows.efc;
     let (dim, mu, fr) = rows.cone(i);
     cone_hessian(efc, i, dim, mu, &fr, &ws.jar, &mut ws.blk);
+    let n = efc.efc_J_rownnz[i];
+    let rc = ws.row_cap;
     for a in 0..dim {
-        for (col, w) in ws.minv_jt[a * nv..(a + 1) * nv].iter_mut().enumerate() {
+        for p in 0..n {
             let mut s = 0.0;
             for b in 0..dim {
-                s += ws.blk[6 * a + b] * efc.efc_J[(i + b) * nv + col];
+                s += ws.blk[6 * a + b] * efc.j_row(i + b).1[p];
             }
-            *w = s;
+            ws.cone_w[a * rc + p] = s;
         }
     }
     dim
 }
 
-/// Whether every active row (and every cone in its middle zone) touches only
-/// dofs on one ancestor chain. Then `J' D J` has the sparsity of `qM` (a
-/// contact of a body with the world, a joint limit, friction loss) and the
-/// Hessian factorizes with `qM`'s tree-sparse LDL' instead of a dense
-/// Cholesky. A contact between two trees couples them and needs the dense one.
-fn tree_sparse(rows: &Rows, ws: &Workspace) -> bool {
-    (0..rows.nefc).all(|i| !matches!(ws.state[i], ConstraintState::Quadratic | ConstraintState::Cone) || ws.pat_chain[i])
-}
-
-/// Fills the per-row patterns of the workspace (rows of an elliptic contact
-/// share the union of their columns).
+/// Sets, per row, whether its columns lie on one ancestor chain (the rows
+/// of an elliptic contact share their columns).
 fn row_patterns(m: &Model, rows: &Rows, ws: &mut Workspace) {
-    let (efc, nv) = (rows.efc, rows.nv);
+    let efc = rows.efc;
     let mut i = 0;
     while i < rows.nefc {
         let n = if is_elliptic(efc, i) { rows.cone(i).0 } else { 1 };
-        let pat = &mut ws.pat[i * nv..(i + 1) * nv];
-        let mut nnz = 0;
-        for k in 0..nv {
-            if (i..i + n).any(|r| efc.efc_J[r * nv + k] != 0.0) {
-                pat[nnz] = k;
-                nnz += 1;
-            }
-        }
-        let chain = is_chain(m, &pat[..nnz]);
-        for r in i..i + n {
-            if r > i {
-                ws.pat.copy_within(i * nv..i * nv + nnz, r * nv);
-            }
-            ws.pat_len[r] = nnz;
-            ws.pat_chain[r] = chain;
-        }
+        let chain = is_chain(m, efc.j_row(i).0);
+        ws.pat_chain[i..i + n].fill(chain);
         i += n;
     }
 }
@@ -269,19 +312,20 @@ fn is_chain(m: &Model, nz: &[usize]) -> bool {
     })
 }
 
-/// Calls `add(r, c, adr)` for every pair `c <= r` of the chain `nz`, with
-/// `adr` the address of (r, c) in `qM`'s layout.
+/// Calls `add(a, b, adr)` for every pair of positions `b <= a` of the
+/// chain `nz` (ascending dofs), with `adr` the address of
+/// `(nz[a], nz[b])` in `qM`'s layout.
 fn chain_pairs(m: &Model, nz: &[usize], mut add: impl FnMut(usize, usize, usize)) {
     for a in (0..nz.len()).rev() {
         let r = nz[a];
         let mut adr = m.dof_Madr[r];
-        add(r, r, adr);
+        add(a, a, adr);
         let mut p = m.dof_parentid[r];
         let mut b = a;
         while b > 0 && p >= 0 {
             adr += 1;
             if p as usize == nz[b - 1] {
-                add(r, nz[b - 1], adr);
+                add(a, b - 1, adr);
                 b -= 1;
             }
             p = m.dof_parentid[p as usize];
@@ -289,9 +333,11 @@ fn chain_pairs(m: &Model, nz: &[usize], mut add: impl FnMut(usize, usize, usize)
     }
 }
 
-/// [`hessian`] in `qM`'s layout, factorized by [`factor_ld`] (rows on ancestor chains only).
-fn hessian_sparse(m: &Model, d: &Data, rows: &Rows, ws: &mut Workspace) {
-    let nv = m.nv;
+/// `M` plus the active rows on one ancestor chain, in `qM`'s layout,
+/// factorized by [`factor_ld`] into `ws.hs`. Rows between trees are left to
+/// the dense block of [`hessian`]; with `split`, each adds its two chains'
+/// own terms instead (dropping the cross-chain ones).
+fn hessian_sparse(m: &Model, d: &Data, rows: &Rows, ws: &mut Workspace, split: bool) {
     if ws.hs.len() != m.nM {
         // Only a Data built for another model gets here.
         ws.hs = vec![0.0; m.nM];
@@ -300,26 +346,94 @@ fn hessian_sparse(m: &Model, d: &Data, rows: &Rows, ws: &mut Workspace) {
     let efc = rows.efc;
     let mut i = 0;
     while i < rows.nefc {
-        if is_elliptic(efc, i) && ws.state[i] == ConstraintState::Cone {
-            let dim = cone_weights(rows, i, ws);
-            let pat = &ws.pat[i * nv..i * nv + ws.pat_len[i]];
-            let (hs, w) = (&mut ws.hs, &ws.minv_jt);
-            chain_pairs(m, pat, |r, c, adr| {
-                for a in 0..dim {
-                    hs[adr] += efc.efc_J[(i + a) * nv + r] * w[a * nv + c];
+        let dim = if is_elliptic(efc, i) { rows.cone(i).0 } else { 1 };
+        let cone = dim > 1 || is_elliptic(efc, i);
+        let take = if cone { ws.state[i] == ConstraintState::Cone } else { ws.state[i] == ConstraintState::Quadratic };
+        if take && (ws.pat_chain[i] || split) {
+            if cone {
+                cone_weights(rows, i, ws);
+            }
+            let cols = efc.j_row(i).0;
+            let (hs, w, rc) = (&mut ws.hs, &ws.cone_w, ws.row_cap);
+            if ws.pat_chain[i] {
+                add_chain(m, efc, i, dim, cone, cols, None, hs, w, rc);
+            } else {
+                let n = chain_parts(m, cols, &mut ws.part, &mut ws.part_dofs);
+                for part in [&ws.part[..n], &ws.part[n..cols.len()]] {
+                    for (k, &p) in part.iter().enumerate() {
+                        ws.part_dofs[k] = cols[p];
+                    }
+                    add_chain(m, efc, i, dim, cone, &ws.part_dofs[..part.len()], Some(part), hs, w, rc);
                 }
-            });
-            i += dim;
-            continue;
+            }
         }
-        if ws.state[i] == ConstraintState::Quadratic {
-            let pat = &ws.pat[i * nv..i * nv + ws.pat_len[i]];
-            let (row, di, hs) = (efc.j_row(i), efc.efc_D[i], &mut ws.hs);
-            chain_pairs(m, pat, |r, c, adr| hs[adr] += di * row[r] * row[c]);
-        }
-        i += 1;
+        i += dim;
     }
     factor_ld(m, &mut ws.hs, &mut ws.hs_dinv);
+}
+
+/// Adds row `i`'s terms (quadratic: `D J' J`; a middle-zone cone of `dim`
+/// rows: `J_c' W` with `W` in `w`) over the chain `dofs` to `hs`; `pos`
+/// maps the chain's entries to positions in the row (`None`: the row's own
+/// columns).
+#[allow(clippy::too_many_arguments)]
+fn add_chain(
+    m: &Model,
+    efc: &Efc,
+    i: usize,
+    dim: usize,
+    cone: bool,
+    dofs: &[usize],
+    pos: Option<&[usize]>,
+    hs: &mut [f64],
+    w: &[f64],
+    rc: usize,
+) {
+    let at = |k: usize| pos.map_or(k, |p| p[k]);
+    chain_pairs(m, dofs, |a, b, adr| {
+        let (pa, pb) = (at(a), at(b));
+        if cone {
+            for r in 0..dim {
+                hs[adr] += efc.j_row(i + r).1[pa] * w[r * rc + pb];
+            }
+        } else {
+            let vals = efc.j_row(i).1;
+            hs[adr] += efc.efc_D[i] * vals[pa] * vals[pb];
+        }
+    });
+}
+
+/// Splits the ascending columns `cols` of a row into the chain of its
+/// deepest column and the rest (a chain too, for any row between two
+/// bodies): their positions, each ascending, go to `part[..n]` and
+/// `part[n..]`; `flag` is scratch. Returns `n`. A row on one chain comes
+/// back whole in the first part.
+fn chain_parts(m: &Model, cols: &[usize], part: &mut [usize], flag: &mut [usize]) -> usize {
+    let len = cols.len();
+    if len == 0 {
+        return 0;
+    }
+    // Walk up from the deepest column; ancestors have smaller indices.
+    let mut next = cols[len - 1] as i32;
+    for k in (0..len).rev() {
+        let c = cols[k] as i32;
+        while next > c {
+            next = m.dof_parentid[next as usize];
+        }
+        flag[k] = usize::from(next == c);
+    }
+    let n = flag[..len].iter().sum::<usize>();
+    let (mut a, mut b) = (0, n);
+    for k in 0..len {
+        if flag[k] == 1 {
+            part[a] = k;
+            a += 1;
+        } else {
+            part[b] = k;
+            b += 1;
+        }
+    }
+    n
 }
 
 /// In-place lower Cholesky of a row-major symmetric matrix (lower triangle read).

@@ -4,7 +4,7 @@
 //! cones in `{f0 >= |f_j / friction_j|}`. `v = M^-1 J' f` is kept up to date
 //! so a row update costs O(nv) and no nefc x nefc matrix is formed.
 
-use super::{cost_scale, dot, is_elliptic, save_stat, update_rows, Rows, SolverStat, SolverStats, Workspace};
+use super::{cost_scale, is_elliptic, save_stat, update_rows, Rows, SolverStat, SolverStats, Workspace};
 use crate::data::Data;
 use crate::efc::{ConstraintState, ConstraintType};
 use crate::inertia::solve_m;
@@ -19,9 +19,9 @@ pub(super) fn solve_dual(m: &Model, d: &Data, ws: &mut Workspace, stats: &mut So
 
     for i in 0..n {
         let dst = &mut ws.minv_jt[i * nv..(i + 1) * nv];
-        dst.copy_from_slice(efc.j_row(i));
+        efc.j_dense(i, dst);
         solve_m(m, d, dst);
-        ws.adiag[i] = dot(efc.j_row(i), dst) + efc.efc_R[i];
+        ws.adiag[i] = efc.row_dot(i, dst) + efc.efc_R[i];
     }
     rows.mul_j(&d.qacc_smooth, &mut ws.b);
     for i in 0..n {
@@ -111,7 +111,7 @@ fn velocity(ws: &mut Workspace, n: usize, nv: usize) {
 /// Row `i` of the dual gradient `A f + b` (A = J M^-1 J' + R).
 #[inline]
 fn residual(rows: &Rows, ws: &Workspace, i: usize) -> f64 {
-    dot(rows.efc.j_row(i), &ws.qacc) + rows.efc.efc_R[i] * ws.force[i] + ws.b[i]
+    rows.efc.row_dot(i, &ws.qacc) + rows.efc.efc_R[i] * ws.force[i] + ws.b[i]
 }
 
 /// Changes `f_i` by `delta`, keeping `v` consistent.
@@ -131,7 +131,7 @@ fn dual_cost(rows: &Rows, ws: &Workspace) -> f64 {
     for i in 0..rows.nefc {
         let f = ws.force[i];
         if f != 0.0 {
-            c += f * (0.5 * (dot(rows.efc.j_row(i), &ws.qacc) + rows.efc.efc_R[i] * f) + ws.b[i]);
+            c += f * (0.5 * (rows.efc.row_dot(i, &ws.qacc) + rows.efc.efc_R[i] * f) + ws.b[i]);
         }
     }
     c
@@ -147,9 +147,8 @@ fn cone_block(rows: &Rows, ws: &mut Workspace, i: usize, dim: usize) {
     let (_, _, fr) = rows.cone(i);
     let sc = |j: usize| if j == 0 { 1.0 } else { fr[j - 1] };
     for a in 0..dim {
-        let ja = efc.j_row(i + a);
         for b in 0..dim {
-            let mut s = dot(ja, &ws.minv_jt[(i + b) * nv..(i + b + 1) * nv]);
+            let mut s = efc.row_dot(i + a, &ws.minv_jt[(i + b) * nv..(i + b + 1) * nv]);
             if a == b {
                 s += efc.efc_R[i + a];
             }

@@ -34,9 +34,10 @@ type RowSpec = (ConstraintType, [f64; 3], f64, f64, f64, usize);
 
 fn set_rows(m: &Model, d: &mut Data, rows: &[RowSpec]) {
     let mut e = Efc::with_capacity(rows.len(), m.nv);
+    let mut dense = Vec::new();
     for (i, &(t, j, r, aref, fl, id)) in rows.iter().enumerate() {
         e.efc_type[i] = t;
-        e.j_row_mut(i).copy_from_slice(&j);
+        dense.extend_from_slice(&j);
         e.efc_R[i] = r;
         e.efc_D[i] = 1.0 / r;
         e.efc_aref[i] = aref;
@@ -44,6 +45,7 @@ fn set_rows(m: &Model, d: &mut Data, rows: &[RowSpec]) {
         e.efc_id[i] = id;
     }
     e.nefc = rows.len();
+    assert!(e.set_rows_dense(&dense));
     d.efc = e;
 }
 
