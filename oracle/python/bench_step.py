@@ -25,7 +25,8 @@ def main():
 
     m = mujoco.MjModel.from_xml_string(req["xml"])
     d = mujoco.MjData(m)
-    ctrl = np.asarray(req["ctrl"], dtype=np.float64).reshape(-1, m.nu)
+    # One row per step (rows are empty for a model without actuators).
+    ctrl = np.asarray(req["ctrl"], dtype=np.float64).reshape(len(req["ctrl"]), m.nu)
     nstep = ctrl.shape[0]
     rounds = max(1, int(req["rounds"]))
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS

@@ -33,8 +33,8 @@ fn scene(towers: usize, height: usize, loose: usize) -> Scene {
     s
 }
 
-/// `qacc`, the dense block size and whether the Hessian was partial, after one
-/// `forward` with `solver`; `nb_spare` (when given) is the memory beyond the
+/// `qacc`, the dense block size, whether the Hessian was partial and the iterations
+/// of one `forward` with `solver`; `spare` (when given) is the memory beyond the
 /// `Data` that the dense block may use.
 fn solve(s: &Scene, solver: Solver, spare: Option<usize>) -> (Vec<f64>, usize, bool, usize) {
     let mut s = s.clone();
@@ -53,7 +53,7 @@ fn solve(s: &Scene, solver: Solver, spare: Option<usize>) -> (Vec<f64>, usize, b
     }
     let mut d = Data::try_new(&m).expect("data");
     mxt_sim::forward(&m, &mut d);
-    assert!(d.contact.len() > 0, "no contacts");
+    assert!(!d.contact.is_empty(), "no contacts");
     let st = &d.solver_stats;
     (d.qacc.clone(), st.dense_dofs, st.partial_hessian, d.solver_niter)
 }

@@ -12,6 +12,7 @@ use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use mxt_compiler::scene::Scene;
 use mxt_compiler::{compose, mjcf};
 use std::sync::Arc;
 
@@ -32,6 +33,10 @@ pub struct StepArgs {
     /// Catalogue environments to measure (default: ant_reach_4 centipede_touch_4 claw_reach_4).
     #[arg(long = "env", num_args = 1..)]
     pub envs: Vec<String>,
+    /// MJCF files to measure as well (or instead, when no --env is given);
+    /// MuJoCo gets the model as mxt read it (`mxt import` of the file).
+    #[arg(long = "model", num_args = 1..)]
+    pub models: Vec<PathBuf>,
     /// Steps per rollout (the control sequence's length) [default: 2000; 100 with --quick].
     #[arg(long)]
     pub steps: Option<usize>,
@@ -217,11 +222,16 @@ fn num(v: &Value, path: &[&str]) -> Option<f64> {
     v.as_f64()
 }
 
-/// One scene's figures.
+/// One catalogue environment's figures.
 fn bench_env(name: &str, python: &PathBuf, sz: &Sizes, threads: &[usize], seed: u64) -> anyhow::Result<Value> {
     let scene = compose::compile_env(name).with_context(|| format!("compiling {name}"))?;
-    let xml = mjcf::write_mjcf(&scene);
-    let m = Model::from_scene(&scene).with_context(|| format!("building the mxt model of {name}"))?;
+    bench_scene(name, &scene, python, sz, threads, seed)
+}
+
+/// One scene's figures, under the label `name`.
+fn bench_scene(name: &str, scene: &Scene, python: &PathBuf, sz: &Sizes, threads: &[usize], seed: u64) -> anyhow::Result<Value> {
+    let xml = mjcf::write_mjcf(scene);
+    let m = Model::from_scene(scene).with_context(|| format!("building the mxt model of {name}"))?;
     let ctrl = controls(m.nu, sz.steps, seed);
     let mxt = measure_mxt(&m, &ctrl, sz, threads)?;
     let mujoco = measure_mujoco(python, &xml, &ctrl, m.nu, sz, threads)?;
@@ -362,10 +372,15 @@ pub fn run_step(args: StepArgs) -> anyhow::Result<()> {
         bail!("--threads takes thread counts of at least 1");
     }
     let python = super::python_path(args.python)?;
-    let envs: Vec<String> = if args.envs.is_empty() { DEFAULT_ENVS.iter().map(|s| s.to_string()).collect() } else { args.envs };
+    let envs: Vec<String> =
+        if args.envs.is_empty() && args.models.is_empty() { DEFAULT_ENVS.iter().map(|s| s.to_string()).collect() } else { args.envs };
     let mut results = Vec::new();
     for name in &envs {
         results.push(bench_env(name, &python, &sz, &args.threads, args.seed)?);
+    }
+    for path in &args.models {
+        let scene = mjcf::read_mjcf_file(path)?;
+        results.push(bench_scene(&path.display().to_string(), &scene, &python, &sz, &args.threads, args.seed)?);
     }
     if args.json {
         let out = json!({
