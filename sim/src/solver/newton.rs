@@ -389,18 +389,27 @@ fn add_chain(
     w: &[f64],
     rc: usize,
 ) {
-    let at = |k: usize| pos.map_or(k, |p| p[k]);
-    chain_pairs(m, dofs, |a, b, adr| {
-        let (pa, pb) = (at(a), at(b));
-        if cone {
-            for r in 0..dim {
-                hs[adr] += efc.j_row(i + r).1[pa] * w[r * rc + pb];
-            }
-        } else {
-            let vals = efc.j_row(i).1;
-            hs[adr] += efc.efc_D[i] * vals[pa] * vals[pb];
+    // The quadratic row on its own columns is the hot case (agents on a
+    // floor): its values and D are read once, outside the pair loop.
+    match (cone, pos) {
+        (false, None) => {
+            let (vals, di) = (efc.j_row(i).1, efc.efc_D[i]);
+            chain_pairs(m, dofs, |a, b, adr| hs[adr] += di * vals[a] * vals[b]);
         }
-    });
+        (false, Some(p)) => {
+            let (vals, di) = (efc.j_row(i).1, efc.efc_D[i]);
+            chain_pairs(m, dofs, |a, b, adr| hs[adr] += di * vals[p[a]] * vals[p[b]]);
+        }
+        (true, _) => {
+            let at = |k: usize| pos.map_or(k, |p| p[k]);
+            chain_pairs(m, dofs, |a, b, adr| {
+                let (pa, pb) = (at(a), at(b));
+                for r in 0..dim {
+                    hs[adr] += efc.j_row(i + r).1[pa] * w[r * rc + pb];
+                }
+            });
+        }
+    }
 }
 
 /// Splits the ascending columns `cols` of a row into the chain of its
