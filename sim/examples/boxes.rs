@@ -1,6 +1,7 @@
 //! A large model: `n` free boxes on a plane (default 3000), built, sized
 //! and stepped a few times; prints the capacities, the bytes of one `Data`
-//! and the overflow counters. `cargo run --release -p mxt-sim --example
+//! and the overflow counters, and times each step and (separately) its
+//! collision pass. `cargo run --release -p mxt-sim --example
 //! boxes -- 3000 5 cg` (count, steps, solver: newton, cg or pgs).
 
 use mxt_compiler::scene::{Body, Geom, GeomType, Joint, JointType, Scene, Solver};
@@ -58,13 +59,18 @@ fn main() {
     for k in 0..steps {
         let t = std::time::Instant::now();
         mxt_sim::step(&m, &mut d);
-        println!(
-            "step {k}: {:.2?}, {} contacts, {} rows, contactfull {:?}, cnstrfull {:?}",
-            t.elapsed(),
+        let step_time = t.elapsed();
+        let line = format!(
+            "step {k}: {step_time:.2?}, {} contacts, {} rows, contactfull {:?}, cnstrfull {:?}",
             d.contact.len(),
             d.efc.nefc,
             d.warning_contactfull,
             d.warning_cnstrfull
         );
+        // The collision pass alone, again on the poses this step collided
+        // (it refills d.contact with the same contacts).
+        let t = std::time::Instant::now();
+        mxt_sim::constraint::fwd_collision(&m, &mut d);
+        println!("{line}; collision pass {:.2?}", t.elapsed());
     }
 }
