@@ -97,9 +97,18 @@ pub fn solve_m(m: &Model, d: &Data, x: &mut [f64]) {
 
 /// `x = (L'DL)^-1 x` for a factor from [`factor_ld`].
 pub fn solve_ld(m: &Model, ld: &[f64], diag_inv: &[f64], x: &mut [f64]) {
-    let nv = m.nv;
+    solve_ld_range(m, ld, diag_inv, x, 0..m.nv);
+}
+
+/// [`solve_ld`] on the dofs `dofs` alone, which must be closed under
+/// `dof_parentid` (e.g. the dofs of whole kinematic trees): for an `x` that
+/// is zero outside `dofs`, the result inside `dofs` is bit for bit that of
+/// the full solve (whose result outside is zero for a positive definite
+/// factor), and `x` outside is left untouched. Its cost is that of the
+/// range's rows instead of all nv.
+pub(crate) fn solve_ld_range(m: &Model, ld: &[f64], diag_inv: &[f64], x: &mut [f64], dofs: std::ops::Range<usize>) {
     // x <- L'^-1 x
-    for i in (0..nv).rev() {
+    for i in dofs.clone().rev() {
         let xi = x[i];
         if xi == 0.0 {
             continue;
@@ -113,11 +122,11 @@ pub fn solve_ld(m: &Model, ld: &[f64], diag_inv: &[f64], x: &mut [f64]) {
         }
     }
     // x <- D^-1 x
-    for i in 0..nv {
+    for i in dofs.clone() {
         x[i] *= diag_inv[i];
     }
     // x <- L^-1 x
-    for i in 0..nv {
+    for i in dofs {
         let mut adr = m.dof_Madr[i] + 1;
         let mut j = m.dof_parentid[i];
         let mut s = 0.0;

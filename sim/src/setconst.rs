@@ -11,7 +11,7 @@
 //! See docs/sim.md, "Editing a Model".
 
 use crate::data::Data;
-use crate::inertia::{crb, factor_m, solve_m};
+use crate::inertia::{crb, factor_m, solve_ld_range};
 use crate::kinematics::{com_pos, kinematics};
 use crate::model::Model;
 use mxt_scene::scene::JointType;
@@ -36,7 +36,7 @@ pub fn set_stat(m: &mut Model) {
     let nv = m.nv;
     m.stat_meaninertia = 1.0;
     if nv > 0 {
-        let mut d = Data::scratch(m);
+        let mut d = position_scratch(m);
         kinematics(m, &mut d);
         com_pos(m, &mut d);
         crb(m, &mut d);
@@ -64,21 +64,44 @@ fn rbound(m: &mut Model) {
     }
 }
 
-fn invweight0(m: &mut Model) {
+/// A `Data` for the position stages, without the solver's scratch (which
+/// for Newton is a dense nv x nv Hessian: 28.8 GB at nv = 60,000).
+fn position_scratch(m: &mut Model) -> Data {
+    let solver = std::mem::replace(&mut m.opt.solver, mxt_scene::scene::Solver::CG);
+    let d = Data::scratch(m);
+    m.opt.solver = solver;
+    d
+}
+
+/// Per dof, the dofs of its kinematic tree (contiguous in MuJoCo's dof
+/// order); all dofs for every dof if some tree's are not contiguous.
+fn tree_dofs(m: &Model) -> Vec<std::ops::Range<usize>> {
     let nv = m.nv;
-    let mut d = Data::scratch(m);
-    kinematics(m, &mut d);
-    com_pos(m, &mut d);
-    crb(m, &mut d);
-    factor_m(m, &mut d);
-    let mut x = vec![0.0; nv];
-    let mut minv_diag = vec![0.0; nv];
+    let mut range = vec![(usize::MAX, 0usize, 0usize); m.nbody];
     for i in 0..nv {
-        x.fill(0.0);
-        x[i] = 1.0;
-        solve_m(m, &d, &mut x);
-        minv_diag[i] = x[i];
+        let r = &mut range[m.body_rootid[m.dof_bodyid[i]]];
+        *r = (r.0.min(i), r.1.max(i + 1), r.2 + 1);
     }
+    let contiguous = range.iter().all(|&(lo, hi, n)| n == 0 || hi - lo == n);
+    (0..nv)
+        .map(|i| {
+            if contiguous {
+                let r = range[m.body_rootid[m.dof_bodyid[i]]];
+                r.0..r.1
+            } else {
+                0..nv
+            }
+        })
+        .collect()
+}
+
+/// `dof_invweight0` and `body_invweight0`. The solves with M run on the
+/// kinematic tree concerned only (M is block-diagonal by tree), which gives
+/// the full solves' numbers bit for bit in O(nv x tree size) instead of
+/// O(nv^2) (10,000 free bodies: 60,000 solves of 6 dofs, not of 60,000).
+fn invweight0(m: &mut Model) {
+    let (minv_diag, body_w) = inverse_diagonals(m);
+    let nv = m.nv;
     let mut dof_w = vec![0.0; nv];
     for j in 0..m.njnt {
         let a = m.jnt_dofadr[j];
@@ -96,24 +119,59 @@ fn invweight0(m: &mut Model) {
             JointType::Hinge | JointType::Slide => dof_w[a] = minv_diag[a],
         }
     }
+    m.dof_invweight0 = dof_w;
+    m.body_invweight0 = body_w;
+}
+
+/// The diagonal of M^-1 and, per body, the means of the translational and
+/// rotational diagonals of `J M^-1 J'` of its centre of mass, at `qpos0`.
+fn inverse_diagonals(m: &mut Model) -> (Vec<f64>, Vec<f64>) {
+    let nv = m.nv;
+    let mut d = position_scratch(m);
+    kinematics(m, &mut d);
+    com_pos(m, &mut d);
+    crb(m, &mut d);
+    factor_m(m, &mut d);
+    let trees = tree_dofs(m);
+    let solve = |x: &mut [f64], dofs: std::ops::Range<usize>| solve_ld_range(m, &d.qLD, &d.qLDiagInv, x, dofs);
+    // Outside the range being solved, `x` holds stale values never read.
+    let mut x = vec![0.0; nv];
+    let mut minv_diag = vec![0.0; nv];
+    for i in 0..nv {
+        let t = trees[i].clone();
+        x[t.clone()].fill(0.0);
+        x[i] = 1.0;
+        solve(&mut x, t);
+        minv_diag[i] = x[i];
+    }
     let mut body_w = vec![0.0; 2 * m.nbody];
     let mut jac = vec![0.0; 6 * nv];
     for b in 1..m.nbody {
         let point = [d.xipos[3 * b], d.xipos[3 * b + 1], d.xipos[3 * b + 2]];
         crate::constraint::add_point_jac(m, &d.subtree_com, &d.cdof, b, &point, 1.0, &mut jac);
+        // The body's Jacobian is zero outside its tree's dofs (none for a
+        // body welded to the world).
+        let t = match m.last_dof_of_body(b) {
+            dof if dof >= 0 => trees[dof as usize].clone(),
+            _ => 0..0,
+        };
         let mut diag = [0.0; 6];
         for (r, v) in diag.iter_mut().enumerate() {
-            x.copy_from_slice(&jac[r * nv..(r + 1) * nv]);
-            solve_m(m, &d, &mut x);
-            *v = (0..nv).map(|i| jac[r * nv + i] * x[i]).sum();
+            let row = &jac[r * nv..(r + 1) * nv];
+            x[t.clone()].copy_from_slice(&row[t.clone()]);
+            solve(&mut x, t.clone());
+            // The full dot product over all nv dofs adds +0 terms before and
+            // after the tree; one of each keeps its sign of zero exactly.
+            let before = (t.start > 0).then_some(0.0);
+            let after = (t.end < nv).then_some(0.0);
+            *v = before.into_iter().chain(t.clone().map(|i| row[i] * x[i])).chain(after).sum();
         }
         body_w[2 * b] = (diag[0] + diag[1] + diag[2]) / 3.0;
         body_w[2 * b + 1] = (diag[3] + diag[4] + diag[5]) / 3.0;
         // Clear only the columns this body's chain wrote (the rest stay 0).
         clear_chain(m, b, &mut jac);
     }
-    m.dof_invweight0 = dof_w;
-    m.body_invweight0 = body_w;
+    (minv_diag, body_w)
 }
 
 /// Zeroes the Jacobian columns of the dofs that move `body`.
@@ -126,5 +184,108 @@ fn clear_chain(m: &Model, body: usize, jac: &mut [f64]) {
             jac[k * nv + j] = 0.0;
         }
         dof = m.dof_parentid[j];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::inertia::solve_m;
+
+    /// `invweight0` with full solves over all nv dofs (how it was computed
+    /// before the per-tree solves), as the reference.
+    fn invweight0_full(m: &mut Model) -> (Vec<f64>, Vec<f64>) {
+        let nv = m.nv;
+        let mut d = position_scratch(m);
+        kinematics(m, &mut d);
+        com_pos(m, &mut d);
+        crb(m, &mut d);
+        factor_m(m, &mut d);
+        let mut x = vec![0.0; nv];
+        let mut minv_diag = vec![0.0; nv];
+        for i in 0..nv {
+            x.fill(0.0);
+            x[i] = 1.0;
+            solve_m(m, &d, &mut x);
+            minv_diag[i] = x[i];
+        }
+        let mut body_w = vec![0.0; 2 * m.nbody];
+        let mut jac = vec![0.0; 6 * nv];
+        for b in 1..m.nbody {
+            let point = [d.xipos[3 * b], d.xipos[3 * b + 1], d.xipos[3 * b + 2]];
+            crate::constraint::add_point_jac(m, &d.subtree_com, &d.cdof, b, &point, 1.0, &mut jac);
+            let mut diag = [0.0; 6];
+            for (r, v) in diag.iter_mut().enumerate() {
+                x.copy_from_slice(&jac[r * nv..(r + 1) * nv]);
+                solve_m(m, &d, &mut x);
+                *v = (0..nv).map(|i| jac[r * nv + i] * x[i]).sum();
+            }
+            body_w[2 * b] = (diag[0] + diag[1] + diag[2]) / 3.0;
+            body_w[2 * b + 1] = (diag[3] + diag[4] + diag[5]) / 3.0;
+            clear_chain(m, b, &mut jac);
+        }
+        (minv_diag, body_w)
+    }
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// Free bodies, one welded to the world, a hinge chain between them,
+    /// and a ball joint: trees of several sizes, and bodies without dofs.
+    fn trees_scene() -> mxt_scene::scene::Scene {
+        use mxt_scene::scene::{Body, Geom, GeomType, Joint, Scene};
+        let mut s = Scene::new("trees");
+        let mut fixed = Body::new("fixed", 0);
+        fixed.geoms.push(Geom::new(GeomType::Box, [0.1, 0.2, 0.3]));
+        s.push_body(fixed);
+        for i in 0..3 {
+            let mut b = Body::new(format!("free{i}"), 0);
+            b.pos = [i as f64, 0.5, 1.0];
+            b.quat = [0.9, 0.1, 0.3, 0.2];
+            b.joints.push(Joint::new(format!("f{i}"), JointType::Free));
+            b.geoms.push(Geom::new(GeomType::Capsule, [0.05, 0.2 + 0.1 * i as f64, 0.0]));
+            let parent = s.push_body(b);
+            let mut arm = Body::new(format!("arm{i}"), parent);
+            arm.pos = [0.2, 0.0, 0.1];
+            arm.joints.push(Joint::new(format!("h{i}"), if i == 1 { JointType::Ball } else { JointType::Hinge }));
+            arm.geoms.push(Geom::new(GeomType::Sphere, [0.07, 0.0, 0.0]));
+            let arm = s.push_body(arm);
+            let mut tip = Body::new(format!("tip{i}"), arm);
+            tip.pos = [0.0, 0.1, 0.0];
+            tip.geoms.push(Geom::new(GeomType::Box, [0.03, 0.02, 0.01]));
+            s.push_body(tip);
+        }
+        let mut fixed2 = Body::new("fixed2", 0);
+        fixed2.geoms.push(Geom::new(GeomType::Sphere, [0.1, 0.0, 0.0]));
+        s.push_body(fixed2);
+        s
+    }
+
+    #[test]
+    fn per_tree_solves_match_full_solves_bit_for_bit() {
+        // Trees whose dofs interleave (an arm added after the next free
+        // body) take the full solves.
+        let mut interleaved = trees_scene();
+        let mut arm = mxt_scene::scene::Body::new("late_arm", 2);
+        arm.joints.push(mxt_scene::scene::Joint::new("late_hinge", JointType::Slide));
+        arm.geoms.push(mxt_scene::scene::Geom::new(mxt_scene::scene::GeomType::Sphere, [0.05, 0.0, 0.0]));
+        interleaved.push_body(arm);
+        let mut scenes = vec![("trees".to_string(), trees_scene()), ("interleaved".to_string(), interleaved)];
+        for env in ["ant_reach_4", "centipede_touch_4", "claw_reach_4", "worm_push_4", "ant_push_4"] {
+            scenes.push((env.to_string(), mxt_compiler::compose::compile_env(env).expect("env")));
+        }
+        for (name, scene) in scenes {
+            let mut m = Model::from_scene(&scene).expect("model");
+            assert!(m.nv > 6, "{name}");
+            let per_tree = tree_dofs(&m).iter().any(|t| *t != (0..m.nv));
+            if name == "trees" || name == "interleaved" {
+                assert_eq!(per_tree, name == "trees", "{name}");
+            }
+            let (minv_diag, body_w) = invweight0_full(&mut m);
+            let (tree_minv_diag, tree_body_w) = inverse_diagonals(&mut m);
+            assert_eq!(bits(&tree_minv_diag), bits(&minv_diag), "{name}: diagonal of M^-1");
+            assert_eq!(bits(&tree_body_w), bits(&body_w), "{name}: body_invweight0");
+        }
     }
 }
