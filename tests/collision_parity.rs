@@ -690,7 +690,7 @@ fn filters() {
         o.reset(m, None);
         let before = rep.contacts;
         compare_now(&mut o, m, &coll, &opt, &mut buf, &mut rep, &format!("filters (filterparent {fp}, override {ov})"));
-        println!("filters (filterparent {fp}, override {ov}): {} contacts, candidates {}", rep.contacts - before, coll.candidates().len());
+        println!("filters (filterparent {fp}, override {ov}): {} contacts, candidates {}", rep.contacts - before, coll.ncandidates());
         assert!(rep.contacts - before >= 10, "the filter scene should produce many contacts");
         o.free(m);
     }

@@ -176,9 +176,12 @@ fn model_commands_survive_hostile_models() {
         let (code, err) = survives("good", cmd);
         assert_eq!(code, 0, "mxt {cmd:?} on the good model failed:\n{err}");
     }
+    // 10,000 free boxes build (the collision table goes to broadphase mode),
+    // but one Data with the default Newton solver (a 28.8 GB Hessian) is
+    // refused with the limit named.
     let (code, err) = survives("10,000 free boxes", &["step", models(&dir)[2].1.to_str().expect("utf-8"), "--steps", "1"]);
-    assert_eq!(code, 1, "10,000 free boxes must be refused with the limit named:\n{err}");
-    assert!(err.contains("MAX_CANDIDATES"), "the refusal names the limit:\n{err}");
+    assert_eq!(code, 1, "10,000 free boxes with Newton must be refused with the limit named:\n{err}");
+    assert!(err.contains("memory_limit") && err.contains("solver_ws.h"), "the refusal names the limit:\n{err}");
 }
 
 #[test]

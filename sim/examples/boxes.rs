@@ -35,15 +35,19 @@ fn main() {
             std::process::exit(1);
         }
     };
+    let built = t.elapsed();
+    let t = std::time::Instant::now();
+    let exact_rows = mxt_sim::constraint::max_rows(&m);
+    let rows_time = t.elapsed();
     println!(
-        "{n} boxes: nv {}, {} candidate pairs, ncon_max {} (exact {}), nefc_max {} (exact {}), built in {:.2?}",
+        "{n} boxes: nv {}, {} candidate pairs ({:?} mode), ncon_max {} (exact {}), nefc_max {} (exact {exact_rows}), \
+         built in {built:.2?} (constraint::max_rows alone {rows_time:.2?})",
         m.nv,
-        m.collision.candidates().len(),
+        m.collision.ncandidates(),
+        m.collision.mode(),
         m.ncon_max,
         m.collision.max_contacts(),
         m.nefc_max,
-        mxt_sim::constraint::max_rows(&m),
-        t.elapsed()
     );
     for (name, bytes) in mxt_sim::data::buffer_bytes(&m) {
         println!("  {name}: {:.1} MB", bytes as f64 / 1e6);

@@ -3,14 +3,20 @@
 //! distance) and the contact parameters.
 //!
 //! The module works on plain data. A [`CollisionModel`] is built once (from
-//! a [`Scene`] or from per-body and per-geom descriptions) and holds the
-//! static list of candidate geom pairs that pass MuJoCo's structural filters
-//! (same body, parent-child, excluded body pairs, contype/conaffinity,
-//! static-static), plus the explicit `<pair>`s. Each step,
-//! [`CollisionModel::collide`] takes the global geom poses (MuJoCo's
+//! a [`Scene`] or from per-body and per-geom descriptions) and holds a
+//! [`CollisionTable`]: the candidate geom pairs that pass MuJoCo's
+//! structural filters (same body, parent-child, excluded body pairs,
+//! contype/conaffinity, static-static), plus the explicit `<pair>`s. Each
+//! step, [`CollisionModel::collide`] takes the global geom poses (MuJoCo's
 //! `geom_xpos`, `geom_xmat`), runs the bounding-sphere test and the narrow
 //! phase on every candidate, mixes the contact parameters and fills a
-//! preallocated [`Contacts`] buffer; nothing allocates.
+//! preallocated [`Contacts`] buffer. A model with fewer than
+//! [`BROADPHASE_MIN_CANDIDATES`] candidates stores them and tests them all
+//! (list mode); a larger one stores none and finds the pairs to test with a
+//! sweep-and-prune each step (broadphase mode), with the same contacts in
+//! the same order. Neither allocates in steady state (broadphase mode's
+//! scratch in [`Contacts`] grows only when a pass finds more pairs than any
+//! before).
 //!
 //! Supported pairs are those MuJoCo handles with analytic colliders: plane
 //! against sphere, capsule, ellipsoid, cylinder and box; sphere against
@@ -23,10 +29,10 @@ mod boxbox;
 mod capsule_box;
 pub mod narrow;
 
+use mxt_math::{add_scaled, col, cross, dot, norm, normalize, sub, Mat3, Vec3};
 use mxt_scene::compiled;
 use mxt_scene::scene::{GeomType, Scene, SimOptions};
 use mxt_scene::{Error, Result};
-use mxt_math::{add_scaled, col, cross, dot, norm, normalize, sub, Mat3, Vec3};
 
 pub use narrow::{collider, type_rank, Collider, PreContact, PreContacts, MAX_PAIR_CONTACTS};
 
@@ -209,18 +215,23 @@ pub struct Contact {
 }
 
 /// A fixed-capacity contact list. Filling it never allocates; contacts
-/// beyond the capacity are counted, never silently lost.
+/// beyond the capacity are counted, never silently lost. It also keeps the
+/// scratch of a broadphase-mode pass ([`CollisionMode::Broadphase`]: the
+/// geoms' sweep boxes and the pairs found), which grows at the first such
+/// pass and when a pass finds more pairs than any before, and is reused
+/// otherwise.
 #[derive(Clone, Debug)]
 pub struct Contacts {
     list: Vec<Contact>,
     capacity: usize,
     dropped: usize,
+    scratch: BroadphaseScratch,
 }
 
 impl Contacts {
     /// An empty list that holds up to `capacity` contacts.
     pub fn with_capacity(capacity: usize) -> Self {
-        Self { list: Vec::with_capacity(capacity), capacity, dropped: 0 }
+        Self { list: Vec::with_capacity(capacity), capacity, dropped: 0, scratch: BroadphaseScratch::default() }
     }
 
     /// The contacts of the last [`CollisionModel::collide`].
@@ -315,18 +326,6 @@ pub trait CollisionGeoms {
     fn pair_params(&self, p: usize) -> PairParams;
 }
 
-/// The structural part of collision detection, derived once from the
-/// geoms, bodies, excludes and explicit pairs: the candidate pairs that
-/// pass MuJoCo's static filters, the most contacts they can produce and the
-/// pairs left out for want of a collider. It holds no geom attributes: the
-/// per-step pass reads those from a [`CollisionGeoms`].
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct CollisionTable {
-    candidates: Vec<Candidate>,
-    max_contacts: usize,
-    unsupported: Vec<[usize; 2]>,
-}
-
 /// The static part of collision detection on plain data: geoms, explicit
 /// pairs and the candidate pairs fixed at build time. Geom contact
 /// attributes and pair parameters may be edited between steps. (A
@@ -382,11 +381,32 @@ fn ordered(kind: &dyn Fn(usize) -> GeomType, a: usize, b: usize) -> [usize; 2] {
     }
 }
 
-/// Most candidate pairs a model may have (8 Mi, 256 MiB of table): mxt has
-/// no broadphase structure yet and tests every candidate every step, so a
-/// model past this is refused when built rather than allocating without
-/// bound (3000 free boxes on a plane have 4.5 M).
-pub const MAX_CANDIDATES: usize = 8 << 20;
+/// Static candidate pairs from which [`CollisionTable::build`] chooses
+/// broadphase mode (64 Ki, 2 MiB of stored list). Below it the table keeps
+/// the candidate list and tests every pair every step (list mode: every
+/// catalogue model, the largest of which has 71 candidates, and every test
+/// model but the large ones built for this); from it on the list is not
+/// stored and each step finds the pairs with a sweep-and-prune instead
+/// (broadphase mode; 3000 free boxes on a plane have 4.5 M candidates).
+/// Both modes give the same contacts in the same order; see
+/// [`CollisionMode`] and `docs/collision.md`.
+pub const BROADPHASE_MIN_CANDIDATES: usize = 1 << 16;
+
+/// How a [`CollisionTable`] finds the geom pairs to test each step. The
+/// contacts (values and order) do not depend on it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CollisionMode {
+    /// The candidate pairs are stored when the table is built and every one
+    /// is tested every step (models with fewer than
+    /// [`BROADPHASE_MIN_CANDIDATES`] candidates).
+    #[default]
+    List,
+    /// The candidates are only counted when the table is built; each step
+    /// a sweep-and-prune over the geoms' bounding boxes proposes the pairs
+    /// that may touch, which the static filters then check, and the
+    /// survivors are tested in list mode's order.
+    Broadphase,
+}
 
 /// The bodies as the structural filters see them.
 #[derive(Clone, Copy, Debug)]
@@ -399,14 +419,173 @@ pub struct TableBodies<'a> {
     pub movable: &'a [bool],
 }
 
+/// Per geom, what the static filters read, fixed when the table is built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct FilterGeom {
+    body: usize,
+    /// Weld group of the body.
+    weld: usize,
+    /// Weld group of the parent of the body's weld root.
+    weldparent: usize,
+    movable: bool,
+    contype: u32,
+    conaffinity: u32,
+    kind: GeomType,
+}
+
+/// What the static filters decide about a geom pair.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Verdict {
+    /// Not a dynamic candidate.
+    Skip,
+    /// A candidate with an analytic collider.
+    Keep,
+    /// It passes the filters but needs the general convex collider.
+    Convex,
+}
+
+/// MuJoCo's static pair filters on build-time data: one piece of code for
+/// the enumeration at build time and the broadphase's checks each step.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Filters {
+    geoms: Vec<FilterGeom>,
+    /// Excluded body pairs as (lower, higher), sorted.
+    excludes: Vec<(usize, usize)>,
+    /// Geom pairs of the explicit pairs as (lower, higher), sorted.
+    explicit: Vec<(usize, usize)>,
+    filterparent: bool,
+}
+
+impl Filters {
+    /// The verdict on geoms `a < b` (the dynamic pair filters of list
+    /// mode's enumeration, in that order; explicit pairs are skipped since
+    /// they are candidates of their own).
+    #[inline]
+    fn verdict(&self, a: usize, b: usize) -> Verdict {
+        let (ga, gb) = (&self.geoms[a], &self.geoms[b]);
+        if ga.weld == gb.weld || (!ga.movable && !gb.movable) {
+            return Verdict::Skip;
+        }
+        if self.filterparent && ((ga.weld != 0 && gb.weldparent == ga.weld) || (gb.weld != 0 && ga.weldparent == gb.weld)) {
+            return Verdict::Skip;
+        }
+        if ga.contype & gb.conaffinity == 0 && gb.contype & ga.conaffinity == 0 {
+            return Verdict::Skip;
+        }
+        if !self.excludes.is_empty() && self.excludes.binary_search(&(ga.body.min(gb.body), ga.body.max(gb.body))).is_ok() {
+            return Verdict::Skip;
+        }
+        if !self.explicit.is_empty() && self.explicit.binary_search(&(a, b)).is_ok() {
+            return Verdict::Skip;
+        }
+        match collider(ga.kind, gb.kind) {
+            Collider::Analytic => Verdict::Keep,
+            Collider::None => Verdict::Skip,
+            Collider::Convex => Verdict::Convex,
+        }
+    }
+
+    /// The candidate of geoms `a < b`, in collider order.
+    #[inline]
+    fn candidate(&self, a: usize, b: usize) -> Candidate {
+        let geom = if type_rank(self.geoms[a].kind) <= type_rank(self.geoms[b].kind) { [a, b] } else { [b, a] };
+        Candidate { geom, pair: None }
+    }
+
+    /// Visits every dynamic candidate in list mode's order ((a, b)
+    /// ascending), O(ngeom^2).
+    fn for_each_dynamic(&self, mut f: impl FnMut(usize, usize, Verdict)) {
+        let n = self.geoms.len();
+        for a in 0..n {
+            for b in a + 1..n {
+                let v = self.verdict(a, b);
+                if v != Verdict::Skip {
+                    f(a, b, v);
+                }
+            }
+        }
+    }
+}
+
+/// What broadphase mode keeps instead of the candidate list.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Broadphase {
+    filters: Filters,
+    /// The explicit pairs' candidates, in pair order (tested every step).
+    explicit: Vec<Candidate>,
+    /// The candidates with a plane, in list order: planes are infinite
+    /// (`geom_rbound` 0) and static, so these are tested every step.
+    plane_pairs: Vec<Candidate>,
+    /// The non-plane geoms in at least one non-plane candidate, ascending:
+    /// the geoms the sweep sorts.
+    sweep: Vec<u32>,
+}
+
+/// A geom's axis-aligned box in the sweep.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct SweepBox {
+    lo: [f64; 3],
+    hi: [f64; 3],
+    geom: u32,
+}
+
+/// Scratch of a broadphase-mode collision pass, kept in [`Contacts`] so
+/// that steps do not allocate: the geoms' boxes in sweep order, the geoms
+/// whose box is not finite, and the emitted pairs. Its vectors grow at the
+/// first pass and whenever a pass emits more pairs than any before, and
+/// are reused otherwise (list mode leaves them empty).
+#[derive(Clone, Debug, Default)]
+struct BroadphaseScratch {
+    boxes: Vec<SweepBox>,
+    /// Geoms whose box would be unbounded or so large that a bounding
+    /// sum might overflow: paired with every sweep geom.
+    huge: Vec<u32>,
+    /// Emitted candidates, `(a << 32) | b` with `a < b`.
+    pairs: Vec<u64>,
+}
+
+/// A geom whose radius, margin and gap add up (in magnitude) to more than
+/// this gets no sweep box and is paired with every sweep geom, so that no
+/// bounding sum can overflow to infinity unseen.
+const HUGE_EXTENT: f64 = 1e300;
+
+/// Slack added to each sweep box's half-side, relative to the magnitudes
+/// the bounding-sphere test adds and subtracts (radius, margin, gap,
+/// coordinates): far above its rounding, so the boxes stay conservative.
+const BOX_SLACK: f64 = 1e-9;
+
+/// Most geoms a table takes (the broadphase packs two geom ids in 64 bits).
+pub const MAX_GEOMS: usize = u32::MAX as usize;
+
+/// The structural part of collision detection, derived once from the
+/// geoms, bodies, excludes and explicit pairs: the candidate pairs that
+/// pass MuJoCo's static filters (stored in [`CollisionMode::List`], only
+/// counted in [`CollisionMode::Broadphase`]), the most contacts they can
+/// produce and the pairs left out for want of a collider. It holds no geom
+/// attributes beyond what the filters read: the per-step pass reads those
+/// from a [`CollisionGeoms`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CollisionTable {
+    /// List mode: every candidate. Broadphase mode: empty.
+    candidates: Vec<Candidate>,
+    /// Broadphase mode's filters and fixed pairs (`None` in list mode).
+    broadphase: Option<Box<Broadphase>>,
+    ncandidates: usize,
+    max_contacts: usize,
+    unsupported: Vec<[usize; 2]>,
+}
+
 impl CollisionTable {
-    /// Builds the candidate list from the geoms of `geoms`, the bodies, the
+    /// Builds the table from the geoms of `geoms`, the bodies, the
     /// excluded body pairs and the explicit geom pairs (whose parameters
     /// `geoms` gives by index). `filterparent` is the option flag (fixed
-    /// here, as the candidate structure is). With `refuse_convex`, a dynamic
-    /// candidate that needs MuJoCo's general convex collider is an error
-    /// naming the geoms (skipping it would change the physics); otherwise it
-    /// is left out and listed in [`CollisionTable::unsupported`].
+    /// here, as the candidate structure is; so are the geoms' types, bodies
+    /// and contype/conaffinity). With `refuse_convex`, a dynamic candidate
+    /// that needs MuJoCo's general convex collider is an error naming the
+    /// geoms (skipping it would change the physics); otherwise it is left
+    /// out and listed in [`CollisionTable::unsupported`]. The mode is list
+    /// mode below [`BROADPHASE_MIN_CANDIDATES`] candidates, else
+    /// broadphase mode.
     #[allow(clippy::too_many_arguments)]
     pub fn build(
         geoms: &dyn CollisionGeoms,
@@ -417,11 +596,32 @@ impl CollisionTable {
         refuse_convex: bool,
         geom_name: &dyn Fn(usize) -> String,
     ) -> Result<Self> {
+        Self::build_with_threshold(geoms, bodies, excludes, pairs, filterparent, refuse_convex, geom_name, BROADPHASE_MIN_CANDIDATES)
+    }
+
+    /// As [`CollisionTable::build`], with broadphase mode from
+    /// `broadphase_min` candidates on (0: always, `usize::MAX`: never), for
+    /// tests comparing the two modes.
+    #[doc(hidden)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn build_with_threshold(
+        geoms: &dyn CollisionGeoms,
+        bodies: TableBodies,
+        excludes: &[[usize; 2]],
+        pairs: &[[usize; 2]],
+        filterparent: bool,
+        refuse_convex: bool,
+        geom_name: &dyn Fn(usize) -> String,
+        broadphase_min: usize,
+    ) -> Result<Self> {
         let nbody = bodies.parentid.len();
         let ngeom = geoms.ngeom();
         let weld = bodies.weldid;
         let movable = |b: usize| bodies.movable[b];
         let kind = |g: usize| geoms.shape(g).kind;
+        if ngeom > MAX_GEOMS {
+            return Err(Error::invalid("collision model", format!("{ngeom} geoms, more than collision::MAX_GEOMS ({MAX_GEOMS})")));
+        }
         for g in 0..ngeom {
             let body = geoms.body(g);
             if body >= nbody {
@@ -455,63 +655,132 @@ impl CollisionTable {
             }
             explicit.push((a.min(b), a.max(b)));
         }
+        explicit.sort_unstable();
+        explicit.dedup();
+        let mut ex: Vec<(usize, usize)> = excludes.iter().map(|e| (e[0].min(e[1]), e[0].max(e[1]))).collect();
+        ex.sort_unstable();
+        ex.dedup();
+        let filters = Filters {
+            geoms: (0..ngeom)
+                .map(|g| {
+                    let body = geoms.body(g);
+                    let c = geoms.contact(g);
+                    FilterGeom {
+                        body,
+                        weld: weld[body],
+                        weldparent: weld[bodies.parentid[weld[body]]],
+                        movable: movable(body),
+                        contype: c.contype,
+                        conaffinity: c.conaffinity,
+                        kind: kind(g),
+                    }
+                })
+                .collect(),
+            excludes: ex,
+            explicit,
+            filterparent,
+        };
 
-        let weldparent = |b: usize| weld[bodies.parentid[weld[b]]];
-        let excluded = |b1: usize, b2: usize| excludes.iter().any(|e| (e[0] == b1 && e[1] == b2) || (e[0] == b2 && e[1] == b1));
-        let mut candidates = Vec::new();
+        let explicit_cands: Vec<Candidate> = pairs
+            .iter()
+            .enumerate()
+            .map(|(p, pair)| Candidate { geom: ordered(&kind, pair[0].min(pair[1]), pair[0].max(pair[1])), pair: Some(p) })
+            .collect();
+        let fkind = |g: usize| filters.geoms[g].kind;
+        let contacts_of = |c: &Candidate| max_pair_contacts(fkind(c.geom[0]), fkind(c.geom[1]));
+        let mut ncandidates = explicit_cands.len();
+        let mut max_contacts = explicit_cands.iter().map(contacts_of).fold(0usize, usize::saturating_add);
+        // The list is stored while it stays below the threshold, dropped once
+        // it reaches it; counting goes on either way.
+        let mut list = (ncandidates < broadphase_min).then(|| explicit_cands.clone());
+        let mut plane_pairs = Vec::new();
+        let mut in_sweep = vec![false; ngeom];
         let mut skipped = Vec::new();
-        for (p, pair) in pairs.iter().enumerate() {
-            let (a, b) = (pair[0].min(pair[1]), pair[0].max(pair[1]));
-            candidates.push(Candidate { geom: ordered(&kind, a, b), pair: Some(p) });
-        }
-        let attrs: Vec<GeomContact> = (0..ngeom).map(|g| geoms.contact(g)).collect();
-        for a in 0..ngeom {
-            for b in a + 1..ngeom {
-                if explicit.contains(&(a, b)) {
-                    continue;
-                }
-                let (b1, b2) = (geoms.body(a), geoms.body(b));
-                let (w1, w2) = (weld[b1], weld[b2]);
-                if w1 == w2 || excluded(b1, b2) || (!movable(b1) && !movable(b2)) {
-                    continue;
-                }
-                if filterparent && ((w1 != 0 && weldparent(b2) == w1) || (w2 != 0 && weldparent(b1) == w2)) {
-                    continue;
-                }
-                let (ga, gb) = (&attrs[a], &attrs[b]);
-                if ga.contype & gb.conaffinity == 0 && gb.contype & ga.conaffinity == 0 {
-                    continue;
-                }
-                let (ka, kb) = (kind(a), kind(b));
-                if candidates.len() >= MAX_CANDIDATES {
-                    return Err(Error::invalid(
-                        "collision model",
-                        format!(
-                            "more than {MAX_CANDIDATES} candidate geom pairs (collision::MAX_CANDIDATES; {ngeom} geoms): mxt-sim \
-                             tests every candidate pair every step and has no broadphase yet; filter pairs with \
-                             contype/conaffinity or <exclude>"
-                        ),
-                    ));
-                }
-                match collider(ka, kb) {
-                    Collider::Analytic => candidates.push(Candidate { geom: ordered(&kind, a, b), pair: None }),
-                    Collider::None => {}
-                    Collider::Convex if refuse_convex => return Err(unsupported(geom_name(a), geom_name(b), ka, kb)),
-                    Collider::Convex => skipped.push(ordered(&kind, a, b)),
-                }
+        let mut refused = None;
+        filters.for_each_dynamic(|a, b, v| {
+            if refused.is_some() {
+                return;
             }
+            let cand = filters.candidate(a, b);
+            match v {
+                Verdict::Keep => {
+                    ncandidates += 1;
+                    max_contacts = max_contacts.saturating_add(contacts_of(&cand));
+                    if let Some(l) = &mut list {
+                        if ncandidates >= broadphase_min {
+                            list = None;
+                        } else {
+                            l.push(cand);
+                        }
+                    }
+                    if fkind(a) == GeomType::Plane || fkind(b) == GeomType::Plane {
+                        plane_pairs.push(cand);
+                    } else {
+                        in_sweep[a] = true;
+                        in_sweep[b] = true;
+                    }
+                }
+                Verdict::Convex if refuse_convex => refused = Some((a, b)),
+                Verdict::Convex => skipped.push(cand.geom),
+                Verdict::Skip => {}
+            }
+        });
+        if let Some((a, b)) = refused {
+            return Err(unsupported(geom_name(a), geom_name(b), kind(a), kind(b)));
         }
-        let max_contacts = candidates.iter().map(|c| max_pair_contacts(kind(c.geom[0]), kind(c.geom[1]))).sum();
-        Ok(Self { candidates, max_contacts, unsupported: skipped })
+        Ok(match list {
+            Some(candidates) => Self { candidates, broadphase: None, ncandidates, max_contacts, unsupported: skipped },
+            None => {
+                let sweep = (0..ngeom).filter(|&g| in_sweep[g]).map(|g| g as u32).collect();
+                let bp = Broadphase { filters, explicit: explicit_cands, plane_pairs, sweep };
+                Self { candidates: Vec::new(), broadphase: Some(Box::new(bp)), ncandidates, max_contacts, unsupported: skipped }
+            }
+        })
     }
 
-    /// The candidate pairs, explicit pairs first, then the others in geom order.
+    /// How the table finds the pairs to test each step.
+    pub fn mode(&self) -> CollisionMode {
+        if self.broadphase.is_some() {
+            CollisionMode::Broadphase
+        } else {
+            CollisionMode::List
+        }
+    }
+
+    /// The stored candidate pairs, explicit pairs first, then the others in
+    /// geom order; empty in broadphase mode, which stores none (see
+    /// [`CollisionTable::for_each_candidate`] and
+    /// [`CollisionTable::ncandidates`]).
     pub fn candidates(&self) -> &[Candidate] {
         &self.candidates
     }
 
-    /// An upper bound on the contacts one step can produce; a [`Contacts`]
-    /// of this capacity never overflows.
+    /// Number of candidate pairs (explicit pairs included), in either mode.
+    pub fn ncandidates(&self) -> usize {
+        self.ncandidates
+    }
+
+    /// Visits every candidate pair in list order (explicit pairs first,
+    /// then the others by geom ids): the stored list in list mode, a fresh
+    /// O(ngeom^2) enumeration of the build-time filters in broadphase mode
+    /// (for build-time work such as sizing, not for a step).
+    pub fn for_each_candidate(&self, mut f: impl FnMut(&Candidate)) {
+        match &self.broadphase {
+            None => self.candidates.iter().for_each(f),
+            Some(bp) => {
+                bp.explicit.iter().for_each(&mut f);
+                bp.filters.for_each_dynamic(|a, b, v| {
+                    if v == Verdict::Keep {
+                        f(&bp.filters.candidate(a, b));
+                    }
+                });
+            }
+        }
+    }
+
+    /// An upper bound on the contacts one step can produce (the sum of the
+    /// candidates' most contacts, saturating); a [`Contacts`] of this
+    /// capacity never overflows.
     pub fn max_contacts(&self) -> usize {
         self.max_contacts
     }
@@ -525,20 +794,23 @@ impl CollisionTable {
     /// The parameters of candidate `cand` as the step uses them: the
     /// explicit pair's, else the two geoms' attributes mixed as MuJoCo does
     /// (before the `override` option).
-    pub fn params(geoms: &dyn CollisionGeoms, cand: &Candidate) -> PairParams {
+    #[inline]
+    pub fn params<G: CollisionGeoms + ?Sized>(geoms: &G, cand: &Candidate) -> PairParams {
         match cand.pair {
             Some(p) => geoms.pair_params(p),
             None => mix(&geoms.contact(cand.geom[0]), &geoms.contact(cand.geom[1])),
         }
     }
 
-    /// One collision pass over the candidates: fills `out` with the contacts
-    /// of every candidate pair at the given global geom poses (`geom_xpos`:
-    /// 3 per geom, `geom_xmat`: 9 per geom, row-major), reading shapes,
-    /// bounding radii, attributes and pair parameters from `geoms`. Returns
-    /// the contact count, or an overflow error (the buffer then holds the
-    /// first `capacity` contacts and [`Contacts::dropped`] tells how many
-    /// did not fit).
+    /// One collision pass: fills `out` with the contacts of every candidate
+    /// pair at the given global geom poses (`geom_xpos`: 3 per geom,
+    /// `geom_xmat`: 9 per geom, row-major), reading shapes, bounding radii,
+    /// attributes and pair parameters from `geoms`. In list mode every
+    /// stored candidate is tested; in broadphase mode a sweep-and-prune
+    /// proposes the pairs, which are tested in the same order, so the
+    /// contacts are the same in both. Returns the contact count, or an
+    /// overflow error (the buffer then holds the first `capacity` contacts
+    /// and [`Contacts::dropped`] tells how many did not fit).
     pub fn collide<G: CollisionGeoms + ?Sized>(
         &self,
         geoms: &G,
@@ -558,50 +830,34 @@ impl CollisionTable {
         if !opt.contact {
             return Ok(0);
         }
-        let pose = |g: usize| {
-            let mut p = GeomPose { pos: [0.0; 3], mat: [0.0; 9] };
-            p.pos.copy_from_slice(&geom_xpos[3 * g..3 * g + 3]);
-            p.mat.copy_from_slice(&geom_xmat[9 * g..9 * g + 9]);
-            p
-        };
         let mut pre = PreContacts::new();
-        for cand in &self.candidates {
-            let [a, b] = cand.geom;
-            let mut params = match cand.pair {
-                Some(p) => geoms.pair_params(p),
-                None => mix(&geoms.contact(a), &geoms.contact(b)),
-            };
-            if let Some(o) = &opt.override_ {
-                params.margin = o.margin;
-                params.friction = o.friction;
-                params.solref = o.solref;
-                params.solreffriction = o.solref;
-                params.solimp = o.solimp;
+        match &self.broadphase {
+            None => {
+                for cand in &self.candidates {
+                    collide_candidate(geoms, cand, geom_xpos, geom_xmat, opt, &mut pre, out);
+                }
             }
-            let detect = params.margin + params.gap;
-            let (sa, sb) = (geoms.shape(a), geoms.shape(b));
-            let (pa, pb) = (pose(a), pose(b));
-            if !bounding_overlap(sa.kind, geoms.rbound(a), &pa, geoms.rbound(b), &pb, detect) {
-                continue;
-            }
-            pre.clear();
-            narrow::collide(&sa, &pa, &sb, &pb, detect, &mut pre);
-            for c in pre.as_slice() {
-                out.push(Contact {
-                    dist: c.dist,
-                    pos: c.pos,
-                    frame: make_frame(c.normal, c.tangent),
-                    includemargin: params.margin,
-                    friction: params.friction,
-                    solref: params.solref,
-                    solreffriction: params.solreffriction,
-                    solimp: params.solimp,
-                    mu: 0.0,
-                    dim: params.condim,
-                    geom: [a, b],
-                    exclude: if c.dist > params.margin { 1 } else { 0 },
-                    efc_address: usize::MAX,
-                });
+            Some(bp) => {
+                let mut scratch = std::mem::take(&mut out.scratch);
+                bp.sweep_pairs(geoms, geom_xpos, opt, &mut scratch);
+                for cand in &bp.explicit {
+                    collide_candidate(geoms, cand, geom_xpos, geom_xmat, opt, &mut pre, out);
+                }
+                // Plane pairs and swept pairs, merged in (a, b) order.
+                let key = |c: &Candidate| ((c.geom[0].min(c.geom[1]) as u64) << 32) | c.geom[0].max(c.geom[1]) as u64;
+                let (planes, swept) = (&bp.plane_pairs, &scratch.pairs);
+                let (mut i, mut j) = (0, 0);
+                while i < planes.len() || j < swept.len() {
+                    let cand = if j == swept.len() || (i < planes.len() && key(&planes[i]) < swept[j]) {
+                        i += 1;
+                        planes[i - 1]
+                    } else {
+                        j += 1;
+                        bp.filters.candidate((swept[j - 1] >> 32) as usize, (swept[j - 1] & 0xffff_ffff) as usize)
+                    };
+                    collide_candidate(geoms, &cand, geom_xpos, geom_xmat, opt, &mut pre, out);
+                }
+                out.scratch = scratch;
             }
         }
         if out.dropped > 0 {
@@ -611,8 +867,175 @@ impl CollisionTable {
     }
 }
 
+impl Broadphase {
+    /// Fills `scratch.pairs` with the non-plane candidates whose inflated
+    /// bounding boxes overlap, sorted by (a, b): a superset of those whose
+    /// bounding spheres pass [`bounding_overlap`] this step.
+    ///
+    /// Each sweep geom's box is the cube about `geom_xpos` of half-side
+    /// `rbound + margin + gap` (with `override`: `rbound + o_margin / 2 +
+    /// gap`), so that two half-sides add up to the pair's bounding sum, plus
+    /// a relative slack far above rounding. The boxes are sorted by their
+    /// low end along the axis where the centres spread most (ties by geom
+    /// id) and swept; a pair whose boxes also overlap on the other two axes
+    /// goes through the static filters. A geom with a NaN (position,
+    /// radius, margin, gap) cannot pass the bounding test and is left out,
+    /// as is one at an infinite position unless the other geom is huge; a
+    /// huge geom (terms above `HUGE_EXTENT`, or a box that is not finite)
+    /// is paired with every other sweep geom.
+    fn sweep_pairs<G: CollisionGeoms + ?Sized>(
+        &self,
+        geoms: &G,
+        geom_xpos: &[f64],
+        opt: &CollisionOptions,
+        scratch: &mut BroadphaseScratch,
+    ) {
+        scratch.boxes.clear();
+        scratch.huge.clear();
+        scratch.pairs.clear();
+        let (mut sum, mut sumsq) = ([0.0f64; 3], [0.0f64; 3]);
+        for &g in &self.sweep {
+            let gi = g as usize;
+            let p = [geom_xpos[3 * gi], geom_xpos[3 * gi + 1], geom_xpos[3 * gi + 2]];
+            let c = geoms.contact(gi);
+            let r = geoms.rbound(gi);
+            // The half-side before slack, and the size of the terms the
+            // bounding test adds for this geom.
+            let (half, size) = match &opt.override_ {
+                Some(o) => (r + 0.5 * o.margin + c.gap, r.abs() + o.margin.abs() + c.gap.abs()),
+                None => (r + c.margin + c.gap, r.abs() + c.margin.abs() + c.gap.abs()),
+            };
+            if size.is_nan() || p.iter().any(|x| x.is_nan()) {
+                // A NaN radius, margin, gap or position fails every bounding
+                // test it is in.
+                continue;
+            }
+            if size > HUGE_EXTENT {
+                scratch.huge.push(g);
+                continue;
+            }
+            if p.iter().any(|x| x.is_infinite()) {
+                // With both geoms' terms below HUGE_EXTENT the bounding sum is
+                // finite, so an infinite distance fails it: only a huge geom
+                // (paired with every sweep geom below) can meet this one.
+                continue;
+            }
+            let far = p[0].abs().max(p[1].abs()).max(p[2].abs());
+            let e = half.max(0.0) + BOX_SLACK * (size + far);
+            let b = SweepBox { lo: [p[0] - e, p[1] - e, p[2] - e], hi: [p[0] + e, p[1] + e, p[2] + e], geom: g };
+            if b.lo.iter().chain(&b.hi).any(|x| !x.is_finite()) {
+                // Near the largest f64: no box, paired with every sweep geom.
+                scratch.huge.push(g);
+                continue;
+            }
+            for k in 0..3 {
+                sum[k] += p[k];
+                sumsq[k] += p[k] * p[k];
+            }
+            scratch.boxes.push(b);
+        }
+        let nb = scratch.boxes.len() as f64;
+        let mut axis = 0;
+        let var = |k: usize| sumsq[k] - sum[k] * sum[k] / nb.max(1.0);
+        for k in 1..3 {
+            if var(k) > var(axis) {
+                axis = k;
+            }
+        }
+        let (o1, o2) = ((axis + 1) % 3, (axis + 2) % 3);
+        scratch.boxes.sort_unstable_by(|a, b| a.lo[axis].total_cmp(&b.lo[axis]).then(a.geom.cmp(&b.geom)));
+        let boxes = &scratch.boxes;
+        for (i, bi) in boxes.iter().enumerate() {
+            for bj in &boxes[i + 1..] {
+                if bj.lo[axis] > bi.hi[axis] {
+                    break;
+                }
+                if bj.lo[o1] > bi.hi[o1] || bi.lo[o1] > bj.hi[o1] || bj.lo[o2] > bi.hi[o2] || bi.lo[o2] > bj.hi[o2] {
+                    continue;
+                }
+                let (a, b) = (bi.geom.min(bj.geom), bi.geom.max(bj.geom));
+                if self.filters.verdict(a as usize, b as usize) == Verdict::Keep {
+                    scratch.pairs.push(((a as u64) << 32) | b as u64);
+                }
+            }
+        }
+        // Huge geoms against every other sweep geom (each huge-huge pair once).
+        for &h in &scratch.huge {
+            for &g in &self.sweep {
+                if g == h || (g < h && scratch.huge.binary_search(&g).is_ok()) {
+                    continue;
+                }
+                let (a, b) = (h.min(g), h.max(g));
+                if self.filters.verdict(a as usize, b as usize) == Verdict::Keep {
+                    scratch.pairs.push(((a as u64) << 32) | b as u64);
+                }
+            }
+        }
+        scratch.pairs.sort_unstable();
+    }
+}
+
+/// The per-pair part of a collision pass, the same in both modes: the
+/// pair's parameters (explicit, or mixed from the geoms), the `override`
+/// option, the bounding-sphere test and the narrow phase, whose contacts are
+/// appended to `out`.
+#[inline]
+fn collide_candidate<G: CollisionGeoms + ?Sized>(
+    geoms: &G,
+    cand: &Candidate,
+    geom_xpos: &[f64],
+    geom_xmat: &[f64],
+    opt: &CollisionOptions,
+    pre: &mut PreContacts,
+    out: &mut Contacts,
+) {
+    let pose = |g: usize| {
+        let mut p = GeomPose { pos: [0.0; 3], mat: [0.0; 9] };
+        p.pos.copy_from_slice(&geom_xpos[3 * g..3 * g + 3]);
+        p.mat.copy_from_slice(&geom_xmat[9 * g..9 * g + 9]);
+        p
+    };
+    let [a, b] = cand.geom;
+    let mut params = match cand.pair {
+        Some(p) => geoms.pair_params(p),
+        None => mix(&geoms.contact(a), &geoms.contact(b)),
+    };
+    if let Some(o) = &opt.override_ {
+        params.margin = o.margin;
+        params.friction = o.friction;
+        params.solref = o.solref;
+        params.solreffriction = o.solref;
+        params.solimp = o.solimp;
+    }
+    let detect = params.margin + params.gap;
+    let (sa, sb) = (geoms.shape(a), geoms.shape(b));
+    let (pa, pb) = (pose(a), pose(b));
+    if !bounding_overlap(sa.kind, geoms.rbound(a), &pa, geoms.rbound(b), &pb, detect) {
+        return;
+    }
+    pre.clear();
+    narrow::collide(&sa, &pa, &sb, &pb, detect, pre);
+    for c in pre.as_slice() {
+        out.push(Contact {
+            dist: c.dist,
+            pos: c.pos,
+            frame: make_frame(c.normal, c.tangent),
+            includemargin: params.margin,
+            friction: params.friction,
+            solref: params.solref,
+            solreffriction: params.solreffriction,
+            solimp: params.solimp,
+            mu: 0.0,
+            dim: params.condim,
+            geom: [a, b],
+            exclude: if c.dist > params.margin { 1 } else { 0 },
+            efc_address: usize::MAX,
+        });
+    }
+}
+
 impl CollisionModel {
-    /// Builds the candidate list.
+    /// Builds the collision table (see [`CollisionTable::build`]).
     ///
     /// `bodies` are in MuJoCo's order (parents first, the world at 0);
     /// `excludes` are body pairs; `filterparent` is the option flag (fixed
@@ -628,7 +1051,23 @@ impl CollisionModel {
         filterparent: bool,
         geom_name: &dyn Fn(usize) -> String,
     ) -> Result<Self> {
-        Self::build(bodies, geoms, excludes, pairs, filterparent, true, geom_name)
+        Self::build(bodies, geoms, excludes, pairs, filterparent, true, geom_name, BROADPHASE_MIN_CANDIDATES)
+    }
+
+    /// As [`CollisionModel::new`], with broadphase mode from
+    /// `broadphase_min` candidates on (0: always, `usize::MAX`: never), for
+    /// tests comparing the two modes.
+    #[doc(hidden)]
+    pub fn with_broadphase_threshold(
+        bodies: &[CollisionBody],
+        geoms: Vec<CollisionGeom>,
+        excludes: &[[usize; 2]],
+        pairs: Vec<ExplicitPair>,
+        filterparent: bool,
+        geom_name: &dyn Fn(usize) -> String,
+        broadphase_min: usize,
+    ) -> Result<Self> {
+        Self::build(bodies, geoms, excludes, pairs, filterparent, true, geom_name, broadphase_min)
     }
 
     /// As [`CollisionModel::new`], but dynamic candidate pairs that need the
@@ -643,7 +1082,7 @@ impl CollisionModel {
         filterparent: bool,
         geom_name: &dyn Fn(usize) -> String,
     ) -> Result<Self> {
-        Self::build(bodies, geoms, excludes, pairs, filterparent, false, geom_name)
+        Self::build(bodies, geoms, excludes, pairs, filterparent, false, geom_name, BROADPHASE_MIN_CANDIDATES)
     }
 
     /// Geom pairs left out by [`CollisionModel::new_skipping_unsupported`].
@@ -660,6 +1099,7 @@ impl CollisionModel {
         filterparent: bool,
         refuse_convex: bool,
         geom_name: &dyn Fn(usize) -> String,
+        broadphase_min: usize,
     ) -> Result<Self> {
         let nbody = bodies.len();
         if nbody == 0 {
@@ -681,7 +1121,8 @@ impl CollisionModel {
         let pair_geoms: Vec<[usize; 2]> = pairs.iter().map(|p| p.geom).collect();
         let mut out = Self { geoms, pairs, body_weldid: Vec::new(), table: CollisionTable::default() };
         let tb = TableBodies { parentid: &parentid, weldid: &weld, movable: &movable };
-        out.table = CollisionTable::build(&out, tb, excludes, &pair_geoms, filterparent, refuse_convex, geom_name)?;
+        out.table =
+            CollisionTable::build_with_threshold(&out, tb, excludes, &pair_geoms, filterparent, refuse_convex, geom_name, broadphase_min)?;
         out.body_weldid = weld;
         Ok(out)
     }
@@ -723,14 +1164,32 @@ impl CollisionModel {
         }
         let refs = SceneRefs::resolve(scene)?;
         let pairs = refs.pairs.iter().zip(&scene.pairs).map(|(&geom, p)| ExplicitPair { geom, params: scene_pair_params(p) }).collect();
-        Self::build(&bodies, geoms, &refs.excludes, pairs, scene.option.flags.filterparent, refuse_convex, &|g| {
-            SceneRefs::geom_label_of(scene, g)
-        })
+        Self::build(
+            &bodies,
+            geoms,
+            &refs.excludes,
+            pairs,
+            scene.option.flags.filterparent,
+            refuse_convex,
+            &|g| SceneRefs::geom_label_of(scene, g),
+            BROADPHASE_MIN_CANDIDATES,
+        )
     }
 
-    /// The candidate pairs, explicit pairs first, then the others in geom order.
+    /// The stored candidate pairs, explicit pairs first, then the others in
+    /// geom order (empty in broadphase mode; see [`CollisionTable::candidates`]).
     pub fn candidates(&self) -> &[Candidate] {
         self.table.candidates()
+    }
+
+    /// Number of candidate pairs, in either mode.
+    pub fn ncandidates(&self) -> usize {
+        self.table.ncandidates()
+    }
+
+    /// How the table finds the pairs to test each step.
+    pub fn mode(&self) -> CollisionMode {
+        self.table.mode()
     }
 
     /// The structural table (candidates, contact bound).

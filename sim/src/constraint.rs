@@ -79,12 +79,12 @@ pub fn fixed_rows(m: &Model) -> usize {
 /// (see [`crate::model::capacity`]).
 pub fn max_rows(m: &Model) -> usize {
     let mut n = structural_rows(m);
-    for cand in m.collision.candidates() {
+    m.collision.for_each_candidate(|cand| {
         let [a, b] = cand.geom;
         let condim = crate::collision::CollisionTable::params(m, cand).condim;
         let per = contact_rows(condim, Cone::Pyramidal).max(contact_rows(condim, Cone::Elliptic));
-        n += per * crate::collision::max_pair_contacts(m.geom_type[a], m.geom_type[b]);
-    }
+        n = n.saturating_add(per * crate::collision::max_pair_contacts(m.geom_type[a], m.geom_type[b]));
+    });
     n
 }
 

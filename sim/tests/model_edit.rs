@@ -240,7 +240,12 @@ fn three_thousand_boxes_fit_a_few_hundred_megabytes() {
 }
 
 #[test]
-fn ten_thousand_boxes_are_refused_with_the_limit_named() {
-    let e = Model::from_scene(&boxes(10_000)).expect_err("too many candidate pairs").to_string();
-    assert!(e.contains("MAX_CANDIDATES"), "{e}");
+fn ten_thousand_boxes_build_with_a_broadphase() {
+    // 50 M candidate pairs: counted, not stored (tests/broadphase.rs
+    // collides them); Newton's 28.8 GB Hessian is refused by name.
+    let m = Model::from_scene(&boxes(10_000)).expect("model");
+    assert_eq!(m.collision.mode(), mxt_sim::collision::CollisionMode::Broadphase);
+    assert_eq!(m.collision.ncandidates(), 10_001 * 10_000 / 2);
+    let e = Data::try_new(&m).expect_err("Newton's Hessian is too big").to_string();
+    assert!(e.contains("solver_ws.h") && e.contains("memory_limit"), "{e}");
 }
