@@ -113,7 +113,14 @@ fn models(dir: &Path) -> Vec<(String, PathBuf)> {
     out.push(("defaults 5,000 deep".into(), defaults));
     let mut wide = String::from("<mujoco><worldbody>");
     for i in 0..10_000 {
-        let _ = write!(wide, "<body name=\"w{i}\" pos=\"{} 0 1\"><freejoint/><geom type=\"box\" size=\"0.1 0.1 0.1\"/></body>", i % 100);
+        // A 100 x 100 grid, 0.3 apart: big, but no box overlaps another
+        // (a pile of them is the solver's business, not the reader's).
+        let _ = write!(
+            wide,
+            "<body name=\"w{i}\" pos=\"{:.1} {:.1} 1\"><freejoint/><geom type=\"box\" size=\"0.1 0.1 0.1\"/></body>",
+            (i % 100) as f64 * 0.3,
+            (i / 100) as f64 * 0.3
+        );
     }
     wide += "</worldbody></mujoco>";
     out.push(("10,000 free boxes".into(), wide));
@@ -176,9 +183,11 @@ fn model_commands_survive_hostile_models() {
         let (code, err) = survives("good", cmd);
         assert_eq!(code, 0, "mxt {cmd:?} on the good model failed:\n{err}");
     }
+    // 10,000 free boxes (MuJoCo loads and steps them): the collision table
+    // goes to broadphase mode, the rows are row-sparse and Newton forms no
+    // dense nv x nv Hessian, so one step runs.
     let (code, err) = survives("10,000 free boxes", &["step", models(&dir)[2].1.to_str().expect("utf-8"), "--steps", "1"]);
-    assert_eq!(code, 1, "10,000 free boxes must be refused with the limit named:\n{err}");
-    assert!(err.contains("MAX_CANDIDATES"), "the refusal names the limit:\n{err}");
+    assert_eq!(code, 0, "10,000 free boxes must step:\n{err}");
 }
 
 #[test]

@@ -76,6 +76,20 @@ fn forward_writes_mujoco_named_fields_that_match_mujoco() {
     let m = floats(&got["qM"]);
     assert_eq!(got["qM"].as_array().expect("rows").len(), h.nv, "qM is nv x nv");
     assert!(max_rel(&m, &o.full_m(h).data) <= 1e-9, "qM");
+    // qM_sparse (MuJoCo's tree-sparse layout) expands to the same matrix.
+    let sp = &got["qM_sparse"];
+    let (adr, parent, vals) = (floats(&sp["dof_Madr"]), floats(&sp["dof_parentid"]), floats(&sp["data"]));
+    let mut dense = vec![0.0; h.nv * h.nv];
+    for i in 0..h.nv {
+        let (mut a, mut j) = (adr[i] as usize, i as i64);
+        while j >= 0 {
+            dense[i * h.nv + j as usize] = vals[a];
+            dense[j as usize * h.nv + i] = vals[a];
+            a += 1;
+            j = parent[j as usize] as i64;
+        }
+    }
+    assert_eq!(dense, m, "qM_sparse");
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! A large model: `n` free boxes on a plane (default 3000), built, sized
 //! and stepped a few times; prints the capacities, the bytes of one `Data`
-//! and the overflow counters. `cargo run --release -p mxt-sim --example
+//! and the overflow counters, and times each step and (separately) its
+//! collision pass. `cargo run --release -p mxt-sim --example
 //! boxes -- 3000 5 cg` (count, steps, solver: newton, cg or pgs).
 
 use mxt_compiler::scene::{Body, Geom, GeomType, Joint, JointType, Scene, Solver};
@@ -34,15 +35,19 @@ fn main() {
             std::process::exit(1);
         }
     };
+    let built = t.elapsed();
+    let t = std::time::Instant::now();
+    let exact_rows = mxt_sim::constraint::max_rows(&m);
+    let rows_time = t.elapsed();
     println!(
-        "{n} boxes: nv {}, {} candidate pairs, ncon_max {} (exact {}), nefc_max {} (exact {}), built in {:.2?}",
+        "{n} boxes: nv {}, {} candidate pairs ({:?} mode), ncon_max {} (exact {}), nefc_max {} (exact {exact_rows}), \
+         built in {built:.2?} (constraint::max_rows alone {rows_time:.2?})",
         m.nv,
-        m.collision.candidates().len(),
+        m.collision.ncandidates(),
+        m.collision.mode(),
         m.ncon_max,
         m.collision.max_contacts(),
         m.nefc_max,
-        mxt_sim::constraint::max_rows(&m),
-        t.elapsed()
     );
     for (name, bytes) in mxt_sim::data::buffer_bytes(&m) {
         println!("  {name}: {:.1} MB", bytes as f64 / 1e6);
@@ -58,13 +63,18 @@ fn main() {
     for k in 0..steps {
         let t = std::time::Instant::now();
         mxt_sim::step(&m, &mut d);
-        println!(
-            "step {k}: {:.2?}, {} contacts, {} rows, contactfull {:?}, cnstrfull {:?}",
-            t.elapsed(),
+        let step_time = t.elapsed();
+        let line = format!(
+            "step {k}: {step_time:.2?}, {} contacts, {} rows, contactfull {:?}, cnstrfull {:?}",
             d.contact.len(),
             d.efc.nefc,
             d.warning_contactfull,
             d.warning_cnstrfull
         );
+        // The collision pass alone, again on the poses this step collided
+        // (it refills d.contact with the same contacts).
+        let t = std::time::Instant::now();
+        mxt_sim::constraint::fwd_collision(&m, &mut d);
+        println!("{line}; collision pass {:.2?}", t.elapsed());
     }
 }

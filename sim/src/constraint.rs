@@ -76,15 +76,21 @@ pub fn fixed_rows(m: &Model) -> usize {
 /// geom pair its most contacts times the rows of its condim (the pair's,
 /// else the geoms' mixed) under either cone (so the cone option may change
 /// between steps). The model's `nefc_max` is this, capped for large models
-/// (see [`crate::model::capacity`]).
+/// (see [`crate::model::capacity`]). In broadphase mode (many candidate
+/// pairs, none stored) it is the cheaper bound of the most rows a contact
+/// takes times `max_contacts`, which the cap is far below anyway.
 pub fn max_rows(m: &Model) -> usize {
     let mut n = structural_rows(m);
-    for cand in m.collision.candidates() {
+    if m.collision.mode() == crate::collision::CollisionMode::Broadphase {
+        let per = crate::model::capacity::MAX_ROWS_PER_CONTACT;
+        return n.saturating_add(per.saturating_mul(m.collision.max_contacts()));
+    }
+    m.collision.for_each_candidate(|cand| {
         let [a, b] = cand.geom;
         let condim = crate::collision::CollisionTable::params(m, cand).condim;
         let per = contact_rows(condim, Cone::Pyramidal).max(contact_rows(condim, Cone::Elliptic));
-        n += per * crate::collision::max_pair_contacts(m.geom_type[a], m.geom_type[b]);
-    }
+        n = n.saturating_add(per * crate::collision::max_pair_contacts(m.geom_type[a], m.geom_type[b]));
+    });
     n
 }
 

@@ -243,7 +243,16 @@ fn three_thousand_boxes_fit_a_few_hundred_megabytes_with_every_solver() {
 }
 
 #[test]
-fn ten_thousand_boxes_are_refused_with_the_limit_named() {
-    let e = Model::from_scene(&boxes(10_000)).expect_err("too many candidate pairs").to_string();
-    assert!(e.contains("MAX_CANDIDATES"), "{e}");
+fn ten_thousand_boxes_build_with_a_broadphase_and_fit_one_data() {
+    // 50 M candidate pairs: counted, not stored (tests/broadphase.rs
+    // collides them); with the row-sparse efc_J and no dense nv x nv
+    // Hessian (nv = 60,000) one Data with Newton fits the default limit.
+    let m = Model::from_scene(&boxes(10_000)).expect("model");
+    assert_eq!(m.collision.mode(), mxt_sim::collision::CollisionMode::Broadphase);
+    assert_eq!(m.collision.ncandidates(), 10_001 * 10_000 / 2);
+    assert!(m.nefc_max >= 10_000 * 4 * 4, "nefc_max {}", m.nefc_max);
+    let bytes = m.memory_per_world();
+    assert!(bytes < 1 << 30, "{bytes} bytes");
+    let d = Data::try_new(&m).expect("fits");
+    assert_eq!(d.efc.capacity, m.nefc_max);
 }

@@ -53,7 +53,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "ctrl": data.ctrl,
         "xpos": rows(&data.xpos, 3),
         "xquat": rows(&data.xquat, 4),
-        "qM": rows(&data.full_m(&model), model.nv.max(1)),
+        // Dense only while small: nv x nv of a 10,000-body model would be 29 GB.
+        "qM": if model.nv <= DENSE_QM_MAX_NV { json!(rows(&data.full_m(&model), model.nv.max(1))) } else { Value::Null },
+        "qM_sparse": json!({"dof_Madr": model.dof_Madr, "dof_parentid": model.dof_parentid, "data": &data.qM[..model.nM]}),
         "qfrc_bias": data.qfrc_bias,
         "qfrc_passive": data.qfrc_passive,
         "qfrc_actuator": data.qfrc_actuator,
@@ -72,6 +74,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// Largest `nv` whose inertia is also printed dense (`qM`, nv x nv rows).
+const DENSE_QM_MAX_NV: usize = 1000;
 
 /// The contacts of the last collision: geom pair (ids and names), distance,
 /// position and frame (rows: normal, tangents), as MuJoCo's `mjContact`.

@@ -346,9 +346,11 @@ fn hessian_sparse(m: &Model, d: &Data, rows: &Rows, ws: &mut Workspace, split: b
     let efc = rows.efc;
     let mut i = 0;
     while i < rows.nefc {
-        let dim = if is_elliptic(efc, i) { rows.cone(i).0 } else { 1 };
-        let cone = dim > 1 || is_elliptic(efc, i);
-        let take = if cone { ws.state[i] == ConstraintState::Cone } else { ws.state[i] == ConstraintState::Quadratic };
+        // A middle-zone cone's rows go in together; any other row alone
+        // when quadratic (an elliptic contact's rows in its bottom zone too).
+        let cone = is_elliptic(efc, i) && ws.state[i] == ConstraintState::Cone;
+        let dim = if cone { rows.cone(i).0 } else { 1 };
+        let take = cone || ws.state[i] == ConstraintState::Quadratic;
         if take && (ws.pat_chain[i] || split) {
             if cone {
                 cone_weights(rows, i, ws);
