@@ -234,7 +234,12 @@ fn bench_scene(name: &str, scene: &Scene, python: &PathBuf, sz: &Sizes, threads:
     let m = Model::from_scene(scene).with_context(|| format!("building the mxt model of {name}"))?;
     let ctrl = controls(m.nu, sz.steps, seed);
     let mxt = measure_mxt(&m, &ctrl, sz, threads)?;
-    let mujoco = measure_mujoco(python, &xml, &ctrl, m.nu, sz, threads)?;
+    // MuJoCo refusing a model (e.g. its arena is too small for 10,000
+    // bodies without `<size memory>`) is reported in its rows, as Rapier's.
+    let mujoco = match measure_mujoco(python, &xml, &ctrl, m.nu, sz, threads) {
+        Ok(v) => v,
+        Err(e) => json!({"error": format!("{e:#}")}),
+    };
     let rapier = match measure_rapier(&m, &ctrl, sz) {
         Ok(v) => v,
         Err(e) => json!({"error": format!("{e:#}")}),
@@ -317,6 +322,9 @@ fn print_env(r: &Value, sz: &Sizes) {
     println!("  {:<44} {:>12} {:>8}", "engine", "steps/s", "mxt/this");
     let row = |label: &str, v: Option<f64>, base: Option<f64>| println!("  {:<44} {} {}", label, fmt_sps(v), fmt_ratio(base, v));
     row("mxt step, 1 thread", single, single);
+    if let Some(e) = mj.get("error").and_then(|e| e.as_str()) {
+        println!("  {:<44} {:>12} {:>8}   ({e})", "MuJoCo", "-", "-");
+    }
     row(&format!("MuJoCo {ver} rollout, 1 thread"), num(mj, &["rollout"]), single);
     row(&format!("MuJoCo {ver} mj_step Python loop"), num(mj, &["loop"]), single);
     match r["rapier"].get("error").and_then(|e| e.as_str()) {
