@@ -258,7 +258,7 @@ impl Data {
             cons_jac: vec![0.0; 6 * m.efc_row_cap],
             cons_cols: vec![0; m.efc_row_cap],
             cons_sign: vec![0.0; m.efc_row_cap],
-            solver_ws: crate::solver::Workspace::for_solver(nefc, nv, m.efc_row_cap, m.nM, m.opt.solver),
+            solver_ws: crate::solver::Workspace::for_solver(nefc, nv, (m.efc_row_cap, m.efc_minv_cap()), m.nM, m.opt.solver),
         };
         d.solver_ws.limit_dense(m.memory_limit.saturating_sub(m.memory_per_world()));
         d.reset(m);
@@ -327,7 +327,7 @@ pub fn buffer_bytes(m: &Model) -> Vec<(&'static str, usize)> {
     ];
     out.push(("contact Jacobian scratch (6 x efc_row_cap)", m.efc_row_cap * (7 * f + size_of::<usize>())));
     out.extend(crate::efc::Efc::buffer_bytes(m.nefc_max, m.efc_row_cap));
-    out.extend(crate::solver::Workspace::buffer_bytes(m.nefc_max, nv, m.efc_row_cap, m.nM, m.opt.solver));
+    out.extend(crate::solver::Workspace::buffer_bytes(m.nefc_max, nv, (m.efc_row_cap, m.efc_minv_cap()), m.nM, m.opt.solver));
     out
 }
 
@@ -336,7 +336,7 @@ pub fn buffer_bytes(m: &Model) -> Vec<(&'static str, usize)> {
 /// default row capacity rule divides its budget by.
 pub fn efc_row_bytes(m: &Model) -> usize {
     let total = |v: Vec<(&'static str, usize)>| v.iter().map(|(_, b)| b).sum::<usize>();
-    let ws = |n: usize| total(crate::solver::Workspace::buffer_bytes(n, m.nv, m.efc_row_cap, m.nM, m.opt.solver));
+    let ws = |n: usize| total(crate::solver::Workspace::buffer_bytes(n, m.nv, (m.efc_row_cap, m.efc_minv_cap()), m.nM, m.opt.solver));
     total(crate::efc::Efc::buffer_bytes(1, m.efc_row_cap)) + ws(1) - ws(0)
 }
 

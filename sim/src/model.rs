@@ -107,6 +107,14 @@ pub struct Model {
     pub nmocap: usize,
     /// Non-zeros of the tree-sparse inertia (`qM`, `qLD`, `qH`).
     pub nM: usize,
+    /// Kinematic trees: the sets of dofs joined by `dof_parentid` (a free
+    /// body with its descendants), each a contiguous range of dofs; `qM` is
+    /// block-diagonal over them. (Bodies out of depth-first order, possible
+    /// only in a Scene built by hand, give one tree of every dof.)
+    pub ntree: usize,
+    pub tree_dofadr: Vec<usize>,
+    pub tree_dofnum: Vec<usize>,
+    pub dof_treeid: Vec<usize>,
     pub opt: Options,
 
     pub body_parentid: Vec<usize>,
@@ -484,6 +492,40 @@ impl Model {
             adr += depth;
         }
         self.nM = adr;
+        // Dofs are numbered parents first and a subtree's bodies (so dofs)
+        // are consecutive, so each tree is the run of dofs from its top dof.
+        self.ntree = 0;
+        self.tree_dofadr.clear();
+        self.tree_dofnum.clear();
+        self.dof_treeid = Vec::with_capacity(self.nv);
+        let mut contiguous = true;
+        for i in 0..self.nv {
+            let p = self.dof_parentid[i];
+            let t = if p < 0 {
+                self.tree_dofadr.push(i);
+                self.tree_dofnum.push(0);
+                self.ntree += 1;
+                self.ntree - 1
+            } else {
+                self.dof_treeid[p as usize]
+            };
+            contiguous &= self.tree_dofadr[t] + self.tree_dofnum[t] == i;
+            self.tree_dofnum[t] += 1;
+            self.dof_treeid.push(t);
+        }
+        if !contiguous {
+            // Bodies not in depth-first order (possible only for a Scene
+            // built by hand): one range over every dof keeps ranges valid.
+            self.ntree = usize::from(self.nv > 0);
+            self.tree_dofadr = vec![0; self.ntree];
+            self.tree_dofnum = vec![self.nv; self.ntree];
+            self.dof_treeid = vec![0; self.nv];
+        }
+    }
+
+    /// The dofs of tree `t`.
+    pub fn tree_dofs(&self, t: usize) -> std::ops::Range<usize> {
+        self.tree_dofadr[t]..self.tree_dofadr[t] + self.tree_dofnum[t]
     }
 
     /// Actuators (joint transmissions only).
@@ -756,6 +798,14 @@ impl Model {
         Ok(())
     }
 
+    /// Column slots of a row of PGS's `M^-1 J'`: the dofs of the two
+    /// largest trees (a row's bodies lie in at most two), at most `nv`.
+    pub fn efc_minv_cap(&self) -> usize {
+        let mut sizes = self.tree_dofnum.clone();
+        sizes.sort_unstable_by(|a, b| b.cmp(a));
+        self.nv.min(sizes.iter().take(2).sum())
+    }
+
     /// The most dofs on one body's ancestor chain (the dofs that move it).
     pub fn max_chain_dofs(&self) -> usize {
         let mut chain = vec![0usize; self.nbody];
@@ -942,6 +992,7 @@ impl Model {
         Some(match rows {
             "nq" => self.nq,
             "nv" => self.nv,
+            "ntree" => self.ntree,
             "nu" => self.nu,
             "nbody" => self.nbody,
             "njnt" => self.njnt,
@@ -1072,6 +1123,9 @@ model_int_fields!(
     dof_jntid: nv x 1,
     dof_parentid: nv x 1,
     dof_Madr: nv x 1,
+    dof_treeid: nv x 1,
+    tree_dofadr: ntree x 1,
+    tree_dofnum: ntree x 1,
     geom_bodyid: ngeom x 1,
     geom_contype: ngeom x 1,
     geom_conaffinity: ngeom x 1,

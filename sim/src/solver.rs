@@ -143,8 +143,13 @@ pub struct Workspace {
     part: Vec<usize>,
     part_dofs: Vec<usize>,
     row_cap: usize,
-    /// PGS: M^-1 J' row by row (nefc x nv), the row diagonals of A, and dual vectors.
+    /// PGS: `M^-1 J'` row by row: row `i` is non-zero only on the trees of
+    /// its bodies, the dof ranges `minv_rng[i]` (`[lo1, hi1, lo2, hi2]`),
+    /// whose values follow each other at `i * minv_cap`; then the row
+    /// diagonals of A and dual vectors.
     minv_jt: Vec<f64>,
+    minv_rng: Vec<[usize; 4]>,
+    minv_cap: usize,
     adiag: Vec<f64>,
     b: Vec<f64>,
     /// A small dense block (cones, 6 x 6) and a vector of 6.
@@ -174,34 +179,38 @@ impl Default for Workspace {
 
 /// Sizes of a [`Workspace`]'s large buffers for a solver: Newton keeps a
 /// dense nv x nv Hessian when small (see [`DENSE_PREALLOC_BYTES`]) and one
-/// cone's `H J'` (6 x row_cap); PGS keeps `M^-1 J'` (nefc x nv); CG none.
-fn dense_sizes(nefc: usize, nv: usize, row_cap: usize, solver: Solver) -> (usize, usize, usize) {
+/// cone's `H J'` (6 x row_cap); PGS keeps `M^-1 J'` (nefc x minv_cap: a
+/// row's values live on the trees of its two bodies); CG none.
+fn dense_sizes(nefc: usize, nv: usize, (row_cap, minv_cap): (usize, usize), solver: Solver) -> (usize, usize, usize) {
     match solver {
         Solver::Newton => {
             let h = if nv * nv * 8 <= DENSE_PREALLOC_BYTES { nv * nv } else { 0 };
             (h, 6 * row_cap, 0)
         }
-        Solver::PGS => (0, 0, nefc * nv),
+        Solver::PGS => (0, 0, nefc * minv_cap),
         Solver::CG => (0, 0, 0),
     }
 }
 
 impl Workspace {
     /// Buffers for `nefc` rows of `row_cap` columns, `nv` dofs and `nm`
-    /// entries of `qM`, for any solver.
+    /// entries of `qM`, for any solver (`M^-1 J'` rows of `nv`).
     pub fn new(nefc: usize, nv: usize, row_cap: usize, nm: usize) -> Self {
-        let (h, w, _) = dense_sizes(nefc, nv, row_cap, Solver::Newton);
-        Self::with_sizes(nefc, nv, row_cap, nm, (h, w, nefc * nv))
+        let (h, w, _) = dense_sizes(nefc, nv, (row_cap, nv), Solver::Newton);
+        Self::with_sizes(nefc, nv, (row_cap, nv), nm, (h, w, nefc * nv))
     }
 
     /// The buffers [`Workspace::for_solver`] allocates, by name, in bytes.
-    pub fn buffer_bytes(nefc: usize, nv: usize, row_cap: usize, nm: usize, solver: Solver) -> Vec<(&'static str, usize)> {
+    /// `caps` are the column slots of a row of `efc_J` and of `M^-1 J'`
+    /// (`Model::efc_row_cap`, `Model::efc_minv_cap`).
+    pub fn buffer_bytes(nefc: usize, nv: usize, caps: (usize, usize), nm: usize, solver: Solver) -> Vec<(&'static str, usize)> {
         use std::mem::size_of;
-        let (h, w, minv_jt) = dense_sizes(nefc, nv, row_cap, solver);
+        let row_cap = caps.0;
+        let (h, w, minv_jt) = dense_sizes(nefc, nv, caps, solver);
         let f = size_of::<f64>();
         vec![
             ("solver_ws.h (Newton's dense Hessian, preallocated when small)", h * f),
-            ("solver_ws.minv_jt (PGS, nefc_max x nv)", minv_jt * f),
+            ("solver_ws.minv_jt (PGS, nefc_max x efc_minv_cap)", minv_jt * f + nefc * 4 * size_of::<usize>() * usize::from(minv_jt > 0)),
             (
                 "solver_ws rows and vectors",
                 nefc * (5 * f + 2 * size_of::<ConstraintState>() + 1)
@@ -216,11 +225,11 @@ impl Workspace {
     /// Buffers for `nefc` rows, `nv` dofs and `nm` entries of `qM`, with
     /// the large scratch only `solver` needs (see `dense_sizes`); a later
     /// solve with another solver grows them once.
-    pub fn for_solver(nefc: usize, nv: usize, row_cap: usize, nm: usize, solver: Solver) -> Self {
-        Self::with_sizes(nefc, nv, row_cap, nm, dense_sizes(nefc, nv, row_cap, solver))
+    pub fn for_solver(nefc: usize, nv: usize, caps: (usize, usize), nm: usize, solver: Solver) -> Self {
+        Self::with_sizes(nefc, nv, caps, nm, dense_sizes(nefc, nv, caps, solver))
     }
 
-    fn with_sizes(nefc: usize, nv: usize, row_cap: usize, nm: usize, (h, w, minv_jt): (usize, usize, usize)) -> Self {
+    fn with_sizes(nefc: usize, nv: usize, (row_cap, minv_cap): (usize, usize), nm: usize, (h, w, minv_jt): (usize, usize, usize)) -> Self {
         Self {
             nefc,
             nv,
@@ -254,6 +263,8 @@ impl Workspace {
             part_dofs: vec![0; row_cap],
             row_cap,
             minv_jt: vec![0.0; minv_jt],
+            minv_rng: vec![[0; 4]; if minv_jt > 0 { nefc } else { 0 }],
+            minv_cap,
             adiag: vec![0.0; nefc],
             b: vec![0.0; nefc],
             blk: [0.0; 36],
@@ -276,16 +287,24 @@ impl Workspace {
     fn ensure(&mut self, nefc: usize, nv: usize, row_cap: usize, solver: Solver) {
         let n = nefc.max(self.nefc);
         let rc = row_cap.max(self.row_cap);
-        let (h, w, minv_jt) = dense_sizes(n, nv, rc, solver);
         let same = nv == self.nv;
-        if nefc > self.nefc || !same || row_cap > self.row_cap || self.h.len() < h || self.cone_w.len() < w || self.minv_jt.len() < minv_jt
+        // M^-1 J' rows keep the width they were made with (the model's trees).
+        let caps = (rc, if same && self.minv_cap > 0 { self.minv_cap } else { nv });
+        let (h, w, minv_jt) = dense_sizes(n, nv, caps, solver);
+        if nefc > self.nefc
+            || !same
+            || row_cap > self.row_cap
+            || self.h.len() < h
+            || self.cone_w.len() < w
+            || self.minv_jt.len() < minv_jt
+            || self.minv_rng.len() < if minv_jt > 0 { n } else { 0 }
         {
-            let (nh, nw, _) = dense_sizes(n, nv, rc, Solver::Newton);
-            let (_, _, pm) = dense_sizes(n, nv, rc, Solver::PGS);
+            let (nh, nw, _) = dense_sizes(n, nv, caps, Solver::Newton);
+            let (_, _, pm) = dense_sizes(n, nv, caps, Solver::PGS);
             let keep = |had: usize, need: usize, full: usize| if had > 0 && same { full.max(need).max(had) } else { need };
             let sizes = (keep(self.h.len(), h, nh), keep(self.cone_w.len(), w, nw), keep(self.minv_jt.len(), minv_jt, pm));
             let nb_max = self.nb_max;
-            *self = Workspace::with_sizes(n, nv, rc, self.hs.len(), sizes);
+            *self = Workspace::with_sizes(n, nv, caps, self.hs.len(), sizes);
             self.nb_max = nb_max;
         }
     }

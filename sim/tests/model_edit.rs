@@ -220,7 +220,7 @@ pub fn boxes(n: usize) -> Scene {
 
 #[test]
 fn three_thousand_boxes_fit_a_few_hundred_megabytes_with_every_solver() {
-    for solver in [Solver::Newton, Solver::CG] {
+    for solver in [Solver::Newton, Solver::CG, Solver::PGS] {
         let mut s = boxes(3000);
         s.option.solver = solver;
         let m = Model::from_scene(&s).expect("model");
@@ -255,4 +255,16 @@ fn ten_thousand_boxes_build_with_a_broadphase_and_fit_one_data() {
     assert!(bytes < 1 << 30, "{bytes} bytes");
     let d = Data::try_new(&m).expect("fits");
     assert_eq!(d.efc.capacity, m.nefc_max);
+}
+
+#[test]
+fn kinematic_trees_are_contiguous_dof_ranges() {
+    let m = Model::from_scene(&boxes(3)).expect("model");
+    assert_eq!((m.ntree, m.tree_dofadr.clone(), m.tree_dofnum.clone()), (3, vec![0, 6, 12], vec![6, 6, 6]));
+    assert_eq!(m.dof_treeid, (0..18).map(|i| i / 6).collect::<Vec<_>>());
+    assert_eq!(m.efc_minv_cap(), 12);
+    let ant = Model::from_scene(&mxt_compiler::compose::compile_env("ant_reach_4").expect("env")).expect("model");
+    // The ant is one tree; the goal marker has no dofs.
+    assert_eq!((ant.ntree, ant.tree_dofnum[0]), (1, ant.nv));
+    assert_eq!(ant.efc_minv_cap(), ant.nv);
 }

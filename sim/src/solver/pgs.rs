@@ -2,12 +2,12 @@
 //! `min_f 0.5 f' (J M^-1 J' + R) f + f' (J qacc_smooth - aref)`,
 //! with friction loss in its box, one-sided rows non-negative and elliptic
 //! cones in `{f0 >= |f_j / friction_j|}`. `v = M^-1 J' f` is kept up to date
-//! so a row update costs O(nv) and no nefc x nefc matrix is formed.
+//! so a row update costs what its bodies' trees cost and no nefc x nefc matrix is formed.
 
 use super::{cost_scale, is_elliptic, save_stat, update_rows, Rows, SolverStat, SolverStats, Workspace};
 use crate::data::Data;
 use crate::efc::{ConstraintState, ConstraintType};
-use crate::inertia::solve_m;
+use crate::inertia::solve_ld_range;
 use crate::model::Model;
 use mxt_math::MINVAL;
 
@@ -17,11 +17,37 @@ pub(super) fn solve_dual(m: &Model, d: &Data, ws: &mut Workspace, stats: &mut So
     let efc = rows.efc;
     let scale = cost_scale(m);
 
+    // M^-1 J_i' is non-zero only on the trees of row i's two bodies (M is
+    // block-diagonal by tree): solved there, in the dense scratch `tmp`.
+    let cap = ws.minv_cap;
+    let x = &mut ws.tmp;
+    x[..nv].fill(0.0);
     for i in 0..n {
-        let dst = &mut ws.minv_jt[i * nv..(i + 1) * nv];
-        efc.j_dense(i, dst);
-        solve_m(m, d, dst);
-        ws.adiag[i] = efc.row_dot(i, dst) + efc.efc_R[i];
+        let (cols, vals) = efc.j_row(i);
+        let rng = match (cols.first(), cols.last()) {
+            (Some(&a), Some(&b)) => {
+                let (ta, tb) = (m.tree_dofs(m.dof_treeid[a]), m.tree_dofs(m.dof_treeid[b]));
+                if ta == tb {
+                    [ta.start, ta.end, tb.end, tb.end]
+                } else {
+                    [ta.start, ta.end, tb.start, tb.end]
+                }
+            }
+            _ => [0; 4],
+        };
+        for (&c, &v) in cols.iter().zip(vals) {
+            x[c] = v;
+        }
+        solve_ld_range(m, &d.qLD, &d.qLDiagInv, x, rng[0]..rng[1]);
+        solve_ld_range(m, &d.qLD, &d.qLDiagInv, x, rng[2]..rng[3]);
+        ws.adiag[i] = efc.row_dot(i, x) + efc.efc_R[i];
+        let dst = &mut ws.minv_jt[i * cap..(i + 1) * cap];
+        let n1 = rng[1] - rng[0];
+        dst[..n1].copy_from_slice(&x[rng[0]..rng[1]]);
+        dst[n1..n1 + rng[3] - rng[2]].copy_from_slice(&x[rng[2]..rng[3]]);
+        x[rng[0]..rng[1]].fill(0.0);
+        x[rng[2]..rng[3]].fill(0.0);
+        ws.minv_rng[i] = rng;
     }
     rows.mul_j(&d.qacc_smooth, &mut ws.b);
     for i in 0..n {
@@ -73,7 +99,7 @@ pub(super) fn solve_dual(m: &Model, d: &Data, ws: &mut Workspace, stats: &mut So
                 }
                 _ => fnew = fnew.max(0.0),
             }
-            apply(ws, i, fnew - f, nv);
+            apply(ws, i, fnew - f);
             i += 1;
         }
         let old = cost;
@@ -101,11 +127,44 @@ fn velocity(ws: &mut Workspace, n: usize, nv: usize) {
     for i in 0..n {
         let f = ws.force[i];
         if f != 0.0 {
-            for (v, x) in ws.qacc.iter_mut().zip(&ws.minv_jt[i * nv..(i + 1) * nv]) {
-                *v += f * x;
-            }
+            add_minv(ws, i, f);
         }
     }
+}
+
+/// `ws.qacc += s (M^-1 J')_i` over the row's two dof ranges.
+#[inline]
+fn add_minv(ws: &mut Workspace, i: usize, s: f64) {
+    let r = ws.minv_rng[i];
+    let vals = &ws.minv_jt[i * ws.minv_cap..];
+    let n1 = r[1] - r[0];
+    for (v, x) in ws.qacc[r[0]..r[1]].iter_mut().zip(&vals[..n1]) {
+        *v += s * x;
+    }
+    for (v, x) in ws.qacc[r[2]..r[3]].iter_mut().zip(&vals[n1..n1 + r[3] - r[2]]) {
+        *v += s * x;
+    }
+}
+
+/// `J_a (M^-1 J')_b'`: row `a` of the Jacobian against row `b` of `M^-1 J'`.
+#[inline]
+fn j_minv(efc: &crate::efc::Efc, ws: &Workspace, a: usize, b: usize) -> f64 {
+    let r = ws.minv_rng[b];
+    let vals = &ws.minv_jt[b * ws.minv_cap..];
+    let n1 = r[1] - r[0];
+    let (cols, jv) = efc.j_row(a);
+    let mut s = 0.0;
+    for (&c, &v) in cols.iter().zip(jv) {
+        let x = if (r[0]..r[1]).contains(&c) {
+            vals[c - r[0]]
+        } else if (r[2]..r[3]).contains(&c) {
+            vals[n1 + c - r[2]]
+        } else {
+            0.0
+        };
+        s += v * x;
+    }
+    s
 }
 
 /// Row `i` of the dual gradient `A f + b` (A = J M^-1 J' + R).
@@ -116,12 +175,10 @@ fn residual(rows: &Rows, ws: &Workspace, i: usize) -> f64 {
 
 /// Changes `f_i` by `delta`, keeping `v` consistent.
 #[inline]
-fn apply(ws: &mut Workspace, i: usize, delta: f64, nv: usize) {
+fn apply(ws: &mut Workspace, i: usize, delta: f64) {
     if delta != 0.0 {
         ws.force[i] += delta;
-        for (v, x) in ws.qacc.iter_mut().zip(&ws.minv_jt[i * nv..(i + 1) * nv]) {
-            *v += delta * x;
-        }
+        add_minv(ws, i, delta);
     }
 }
 
@@ -142,13 +199,12 @@ fn dual_cost(rows: &Rows, ws: &Workspace) -> f64 {
 /// `y0 >= |y_t|`, by accelerated projected gradient (the normal and friction
 /// forces are coupled through the cone, so they are not updated separately).
 fn cone_block(rows: &Rows, ws: &mut Workspace, i: usize, dim: usize) {
-    let nv = rows.nv;
     let efc = rows.efc;
     let (_, _, fr) = rows.cone(i);
     let sc = |j: usize| if j == 0 { 1.0 } else { fr[j - 1] };
     for a in 0..dim {
         for b in 0..dim {
-            let mut s = efc.row_dot(i + a, &ws.minv_jt[(i + b) * nv..(i + b + 1) * nv]);
+            let mut s = j_minv(efc, ws, i + a, i + b);
             if a == b {
                 s += efc.efc_R[i + a];
             }
@@ -212,7 +268,7 @@ fn cone_block(rows: &Rows, ws: &mut Workspace, i: usize, dim: usize) {
     }
     for a in 0..dim {
         let delta = y[a] * sc(a) - ws.force[i + a];
-        apply(ws, i + a, delta, nv);
+        apply(ws, i + a, delta);
     }
 }
 
