@@ -1,0 +1,569 @@
+//! mxt-gpu: the GPU backend of mxt's batched physics.
+//!
+//! [`GpuPhysics`] implements [`mxt_sim::physics::Physics`] with CubeCL
+//! kernels (the wgpu runtime by default: Vulkan, or Mesa's lavapipe on a
+//! machine without a GPU; CubeCL's CUDA runtime behind the `cuda` feature).
+//! Milestone 1 simulates the *smooth* dynamics of constraint-free models
+//! stage for stage as `mxt-sim` does (kinematics, com_pos, crb, factor_m,
+//! transmission, com_vel, passive, rne, actuation, fwd_acceleration, Euler),
+//! in f32, one GPU thread per world, for batches whose worlds may be of
+//! different models. Models it cannot simulate yet (contacts, joint limits,
+//! friction loss, integrators other than Euler) are refused when the batch
+//! is built. See `docs/gpu.md`.
+
+pub mod kernel;
+pub mod layout;
+
+use std::sync::Arc;
+
+use cubecl::prelude::*;
+use cubecl::server::Handle;
+use mxt_scene::scene::{DynType, Integrator};
+use mxt_sim::model::disable;
+use mxt_sim::model::TrnType;
+use mxt_sim::physics::{Field, Instability, Layout, Physics, PhysicsError};
+use mxt_sim::Model;
+
+use layout::{data_fields, data_index, ModelSlot, Store, FIELD_QACC, FIELD_QPOS, FIELD_QVEL, NDATA};
+
+pub use cubecl;
+pub use cubecl::wgpu::WgpuRuntime;
+
+/// Threads per workgroup (cube) of the per-world kernels.
+const CUBE: u32 = 64;
+
+/// Why a [`GpuPhysics`] could not be built.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum GpuError {
+    /// The runtime found no device (wgpu: no Vulkan/Metal/GL adapter).
+    #[error(
+        "gpu physics: no compute device: {0} (without a GPU, install Mesa's lavapipe Vulkan driver, e.g. `apt-get install mesa-vulkan-drivers`)"
+    )]
+    NoDevice(String),
+    /// A model uses something milestone 1 does not simulate.
+    #[error("gpu physics: model '{model}' uses {feature}, which the GPU backend does not simulate yet")]
+    Unsupported { model: String, feature: String },
+    /// A batch without worlds.
+    #[error("gpu physics: a batch needs at least one world")]
+    Empty,
+}
+
+/// What of `m` the GPU backend cannot simulate, if anything (the first
+/// reason found). Milestone 1 needs models without constraint rows: every
+/// contact, joint limit and friction loss disabled or absent (e.g.
+/// `m.opt.disableflags |= disable::CONSTRAINT`), the Euler integrator, and
+/// actuators with joint transmissions and no dynamics.
+pub fn unsupported(m: &Model) -> Option<String> {
+    if !m.disabled(disable::CONSTRAINT) {
+        let contacts =
+            !m.disabled(disable::CONTACT) && m.ngeom > 1 && m.geom_contype.iter().zip(&m.geom_conaffinity).any(|(&t, &a)| t != 0 || a != 0);
+        if contacts || m.npair > 0 && !m.disabled(disable::CONTACT) {
+            return Some("contacts (collision is not on the GPU yet; disable contacts or constraints)".into());
+        }
+        if !m.disabled(disable::LIMIT) {
+            if let Some(j) = m.jnt_limited.iter().position(|&l| l) {
+                return Some(format!("joint limits (joint '{}' is limited)", m.names_jnt[j]));
+            }
+        }
+        if !m.disabled(disable::FRICTIONLOSS) {
+            if let Some(i) = m.dof_frictionloss.iter().position(|&f| f > 0.0) {
+                return Some(format!("friction loss (dof {i})"));
+            }
+        }
+    }
+    if m.has_constraints() {
+        return Some("constraint rows".into());
+    }
+    if m.opt.integrator != Integrator::Euler {
+        return Some(format!("the {:?} integrator (only Euler is on the GPU yet)", m.opt.integrator));
+    }
+    for i in 0..m.nu {
+        if m.actuator_trntype[i] != TrnType::Joint || m.actuator_momentnum[i] != 1 {
+            return Some(format!("actuator '{}' without a hinge or slide joint transmission", m.names_actuator[i]));
+        }
+        if m.actuator_dyntype[i] != DynType::None {
+            return Some(format!("actuator '{}' with activation dynamics", m.names_actuator[i]));
+        }
+    }
+    None
+}
+
+/// Offset and length of one device buffer's array.
+struct Buf {
+    handle: Handle,
+    len: usize,
+}
+
+impl Buf {
+    fn arg<R: Runtime>(&self) -> ArrayArg<R> {
+        // SAFETY: `len` is the number of elements the buffer was created with.
+        unsafe { ArrayArg::from_raw_parts(self.handle.clone(), self.len.max(1)) }
+    }
+}
+
+/// A batch of worlds stepped on a compute device (f32), one thread per
+/// world; worlds may be of different models. See the crate documentation
+/// and `docs/gpu.md` for the layout.
+///
+/// The state lives on the device: `step`, `rollout`, `reset`, `kinematics`
+/// and `write` launch kernels, `read` copies one field of every world back
+/// (gathered on the device into the batch layout first). Host values are
+/// f64 as the trait has them, device values f32.
+pub struct GpuPhysics<R: Runtime = WgpuRuntime> {
+    client: ComputeClient<R>,
+    models: Vec<Arc<Model>>,
+    layout: Layout,
+    /// Per world, its model's slot in `slots`.
+    world_slot: Vec<usize>,
+    slots: Vec<ModelSlot>,
+    /// Per world, the start of its slab in `d`.
+    base: Vec<usize>,
+    mi: Buf,
+    mf: Buf,
+    wt: Buf,
+    d: Buf,
+    /// Per field of [`Field::ALL`], the gather table of `read`.
+    gather: Vec<Buf>,
+    /// A one-number stand-in for the control sequence of plain steps.
+    no_seq: Buf,
+    rec: Buf,
+    cnt: Buf,
+    /// Steps per launch of the step kernel.
+    chunk: usize,
+    found: Vec<Vec<Instability>>,
+    warnings: Vec<Instability>,
+}
+
+impl GpuPhysics<WgpuRuntime> {
+    /// A batch of one world per model on the default wgpu device; an error
+    /// when there is no adapter or a model is not supported.
+    pub fn from_models(models: Vec<Arc<Model>>) -> Result<Self, GpuError> {
+        let client = wgpu_client()?;
+        GpuPhysics::with_client(client, models)
+    }
+
+    /// `n` worlds of one model on the default wgpu device.
+    pub fn new(m: Arc<Model>, n: usize) -> Result<Self, GpuError> {
+        GpuPhysics::from_models(vec![m; n])
+    }
+}
+
+/// The default wgpu device's client, or why there is none (CubeCL panics
+/// when wgpu finds no adapter; the panic is turned into [`GpuError::NoDevice`]).
+pub fn wgpu_client() -> Result<ComputeClient<WgpuRuntime>, GpuError> {
+    // The hook swap is serialised, so that concurrent callers restore the
+    // hook they found (a test harness's, say).
+    static HOOK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = HOOK.lock().unwrap_or_else(|e| e.into_inner());
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let r = std::panic::catch_unwind(|| WgpuRuntime::client(&cubecl::wgpu::WgpuDevice::default()));
+    std::panic::set_hook(hook);
+    r.map_err(|e| {
+        let msg = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+        GpuError::NoDevice(msg)
+    })
+}
+
+#[cfg(feature = "cuda")]
+impl GpuPhysics<cubecl::cuda::CudaRuntime> {
+    /// A batch of one world per model on CUDA device 0.
+    pub fn from_models_cuda(models: Vec<Arc<Model>>) -> Result<Self, GpuError> {
+        let client = cubecl::cuda::CudaRuntime::client(&Default::default());
+        GpuPhysics::with_client(client, models)
+    }
+}
+
+impl<R: Runtime> GpuPhysics<R> {
+    /// A batch of one world per model on `client`'s device: the model store
+    /// is uploaded once and every world starts at its reference state.
+    pub fn with_client(client: ComputeClient<R>, models: Vec<Arc<Model>>) -> Result<Self, GpuError> {
+        if models.is_empty() {
+            return Err(GpuError::Empty);
+        }
+        for m in &models {
+            if let Some(feature) = unsupported(m) {
+                return Err(GpuError::Unsupported { model: m.name.clone(), feature });
+            }
+        }
+        let mut store = Store::default();
+        let mut distinct: Vec<Arc<Model>> = Vec::new();
+        let mut slots = Vec::new();
+        let mut world_slot = Vec::with_capacity(models.len());
+        for m in &models {
+            let s = match distinct.iter().position(|x| Arc::ptr_eq(x, m)) {
+                Some(s) => s,
+                None => {
+                    distinct.push(m.clone());
+                    slots.push(store.push(m));
+                    slots.len() - 1
+                }
+            };
+            world_slot.push(s);
+        }
+        let layout = Layout::of_models(models.iter().map(|m| &**m));
+        let mut base = Vec::with_capacity(models.len());
+        let mut at = 0;
+        let mut wt = Vec::with_capacity(3 * models.len());
+        let ctrl_off = layout.offsets(Field::Ctrl);
+        for (w, &s) in world_slot.iter().enumerate() {
+            base.push(at);
+            wt.extend([slots[s].header as u32, at as u32, ctrl_off[w] as u32]);
+            at += slots[s].slab_len;
+        }
+        let nworld = models.len();
+        let gather = Field::ALL
+            .iter()
+            .map(|&f| {
+                let mut tab = Vec::with_capacity(3 * nworld);
+                for w in 0..nworld {
+                    let s = &slots[world_slot[w]];
+                    let r = layout.range(f, w);
+                    tab.extend([(base[w] + s.data_offsets[data_index(f)]) as u32, r.start as u32, r.len() as u32]);
+                }
+                upload_u32(&client, &tab)
+            })
+            .collect();
+        let d = Buf { handle: client.create_from_slice(f32::as_bytes(&vec![0.0f32; at.max(1)])), len: at.max(1) };
+        let mi = Buf { handle: client.create_from_slice(i32::as_bytes(&store.mi)), len: store.mi.len() };
+        let mf_data = if store.mf.is_empty() { vec![0.0] } else { store.mf };
+        let mf = Buf { handle: client.create_from_slice(f32::as_bytes(&mf_data)), len: mf_data.len() };
+        let wt = upload_u32(&client, &wt);
+        let no_seq = Buf { handle: client.create_from_slice(f32::as_bytes(&[0.0f32])), len: 1 };
+        let cnt = upload_u32(&client, &vec![0u32; 2 * nworld]);
+        let chunk = 1;
+        let rec = record_buffer(&client, chunk, nworld);
+        let mut p = GpuPhysics {
+            client,
+            models,
+            layout,
+            world_slot,
+            slots,
+            base,
+            mi,
+            mf,
+            wt,
+            d,
+            gather,
+            no_seq,
+            rec,
+            cnt,
+            chunk,
+            found: vec![Vec::new(); nworld],
+            warnings: Vec::new(),
+        };
+        let all: Vec<usize> = (0..nworld).collect();
+        p.reset(&all).expect("every world exists");
+        Ok(p)
+    }
+
+    /// Sets how many steps one launch of the step kernel runs (at least 1;
+    /// 1 by default). Results do not depend on it. More steps per launch
+    /// save launches, but Mesa's lavapipe ends a shader's loops after 65535
+    /// iterations in all (a catalogue step takes about 1,500 to 6,000 per
+    /// group of 8 worlds), so the default is one step; a step call whose
+    /// launches were cut short panics rather than return a wrong state.
+    pub fn set_steps_per_launch(&mut self, n: usize) {
+        self.chunk = n.max(1);
+    }
+
+    /// The compute client (device) of the batch.
+    pub fn client(&self) -> &ComputeClient<R> {
+        &self.client
+    }
+
+    fn cubes(&self, n: usize) -> CubeCount {
+        CubeCount::Static((n as u32).div_ceil(CUBE).max(1), 1, 1)
+    }
+
+    /// The instabilities reported by the last step call, in world order.
+    pub fn warnings(&self) -> &[Instability] {
+        &self.warnings
+    }
+
+    /// Runs `forward` (every smooth stage, no integration, no checks) on
+    /// every world's current state: after it, [`GpuPhysics::read_data`] gives
+    /// `qM`, `qacc`, `qfrc_bias`, ... of the state as it is.
+    pub fn forward(&mut self) {
+        let n = self.models.len();
+        kernel::forward_kernel::launch::<R>(
+            &self.client,
+            self.cubes(n),
+            CubeDim::new_1d(CUBE),
+            self.mi.arg(),
+            self.mf.arg(),
+            self.wt.arg(),
+            self.d.arg(),
+            n as u32,
+        );
+    }
+
+    /// Any device `Data` array of every world by its MuJoCo name (`qM`,
+    /// `qLD`, `qfrc_bias`, `qfrc_passive`, `qfrc_actuator`, `qacc_smooth`,
+    /// `cdof`, `cinert`, `xmat`, ... as in [`layout::data_fields`]), world
+    /// after world, as f64. Copies the whole device state back: for tests
+    /// and debugging, not the hot path. `None` for a name the device does
+    /// not hold.
+    pub fn read_data(&self, name: &str) -> Option<Vec<f64>> {
+        let k = data_fields(&self.models[0]).iter().position(|(n, _)| *n == name)?;
+        let all = self.download(&self.d);
+        let mut out = Vec::new();
+        for (w, m) in self.models.iter().enumerate() {
+            let s = &self.slots[self.world_slot[w]];
+            let len = data_fields(m)[k].1;
+            let at = self.base[w] + s.data_offsets[k];
+            out.extend(all[at..at + len].iter().map(|&x| x as f64));
+        }
+        Some(out)
+    }
+
+    fn download(&self, b: &Buf) -> Vec<f32> {
+        let bytes = self.client.read_one(b.handle.clone()).expect("device read");
+        f32::from_bytes(&bytes)[..b.len].to_vec()
+    }
+
+    /// Runs `n` steps in launches of at most `chunk` steps, with controls
+    /// from `seq` (uploaded) when given, and collects the instabilities
+    /// (one read-back per call).
+    fn run(&mut self, n: usize, seq: Option<&Buf>) -> &[Instability] {
+        for f in &mut self.found {
+            f.clear();
+        }
+        self.warnings.clear();
+        if n == 0 {
+            return &self.warnings;
+        }
+        let nworld = self.models.len();
+        let cap = record_cap(n);
+        if self.rec.len < 4 * cap * nworld {
+            self.rec = record_buffer(&self.client, n, nworld);
+        }
+        let seq_len = self.layout.len(Field::Ctrl);
+        let mut k0 = 0;
+        while k0 < n {
+            let k = self.chunk.min(n - k0);
+            let last = k0 + k == n;
+            let seq_buf = seq.unwrap_or(&self.no_seq);
+            kernel::step_kernel::launch::<R>(
+                &self.client,
+                self.cubes(nworld),
+                CubeDim::new_1d(CUBE),
+                self.mi.arg(),
+                self.mf.arg(),
+                self.wt.arg(),
+                self.d.arg(),
+                seq_buf.arg(),
+                self.rec.arg(),
+                self.cnt.arg(),
+                nworld as u32,
+                k as u32,
+                k0 as u32,
+                seq_len as u32,
+                seq.is_some() as u32,
+                last as u32,
+                cap as u32,
+            );
+            k0 += k;
+        }
+        let counts = u32::from_bytes(&self.client.read_one(self.cnt.handle.clone()).expect("device read")).to_vec();
+        for w in 0..nworld {
+            // A device that stops long loops (lavapipe ends a shader's loops
+            // after 65535 iterations in all) would leave steps undone:
+            // never silently.
+            assert!(
+                counts[2 * w + 1] as usize == n,
+                "gpu physics: world {w} ('{}') completed {} of {n} steps in its launches; the device cut the kernel's loops short \
+                 (lavapipe stops a shader after 65535 loop iterations): lower set_steps_per_launch",
+                self.models[w].name,
+                counts[2 * w + 1]
+            );
+        }
+        if (0..nworld).any(|w| counts[2 * w] > 0) {
+            let rec = self.download(&self.rec);
+            for w in 0..nworld {
+                for r in 0..(counts[2 * w] as usize).min(cap) {
+                    let e = &rec[4 * (w * cap + r)..4 * (w * cap + r) + 4];
+                    let field = match e[0] as u32 {
+                        FIELD_QPOS => Field::Qpos,
+                        FIELD_QVEL => Field::Qvel,
+                        FIELD_QACC => Field::Qacc,
+                        _ => unreachable!("record field codes are qpos, qvel, qacc"),
+                    };
+                    self.found[w].push(Instability {
+                        world: w,
+                        model: self.models[w].name.clone(),
+                        time: e[3] as f64,
+                        field,
+                        index: e[1] as usize,
+                        value: e[2] as f64,
+                    });
+                }
+            }
+        }
+        for f in &self.found {
+            self.warnings.extend_from_slice(f);
+        }
+        &self.warnings
+    }
+
+    fn check_worlds(&self, worlds: &[usize]) -> Result<(), PhysicsError> {
+        match worlds.iter().find(|&&w| w >= self.models.len()) {
+            Some(&world) => Err(PhysicsError::NoWorld { world, nworld: self.models.len() }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Records per world and call of `n` steps: each step finds at most 3 bad
+/// values (qpos, qvel, qacc), the final check 2.
+fn record_cap(n: usize) -> usize {
+    3 * n + 2
+}
+
+fn record_buffer<R: Runtime>(client: &ComputeClient<R>, n: usize, nworld: usize) -> Buf {
+    let zeros = vec![0.0f32; 4 * record_cap(n) * nworld];
+    Buf { handle: client.create_from_slice(f32::as_bytes(&zeros)), len: zeros.len() }
+}
+
+fn upload_u32<R: Runtime>(client: &ComputeClient<R>, v: &[u32]) -> Buf {
+    let data = if v.is_empty() { vec![0u32] } else { v.to_vec() };
+    Buf { handle: client.create_from_slice(u32::as_bytes(&data)), len: data.len() }
+}
+
+impl<R: Runtime> Physics for GpuPhysics<R> {
+    fn nworld(&self) -> usize {
+        self.models.len()
+    }
+
+    fn model(&self, w: usize) -> &Model {
+        &self.models[w]
+    }
+
+    fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    fn step(&mut self, n: usize) -> &[Instability] {
+        self.run(n, None)
+    }
+
+    fn rollout(&mut self, ctrl: &[f64], n: usize) -> Result<&[Instability], PhysicsError> {
+        let per_step = self.layout.len(Field::Ctrl);
+        if ctrl.len() != n * per_step {
+            return Err(PhysicsError::Length { field: "ctrl sequence", expected: n * per_step, got: ctrl.len() });
+        }
+        let v: Vec<f32> = if ctrl.is_empty() { vec![0.0] } else { ctrl.iter().map(|&x| x as f32).collect() };
+        let seq = Buf { handle: self.client.create_from_slice(f32::as_bytes(&v)), len: v.len() };
+        Ok(self.run(n, Some(&seq)))
+    }
+
+    fn reset(&mut self, worlds: &[usize]) -> Result<(), PhysicsError> {
+        self.check_worlds(worlds)?;
+        if worlds.is_empty() {
+            return Ok(());
+        }
+        let list: Vec<u32> = worlds.iter().map(|&w| w as u32).collect();
+        let list = upload_u32(&self.client, &list);
+        kernel::reset_kernel::launch::<R>(
+            &self.client,
+            self.cubes(worlds.len()),
+            CubeDim::new_1d(CUBE),
+            self.mi.arg(),
+            self.mf.arg(),
+            self.wt.arg(),
+            self.d.arg(),
+            list.arg(),
+            worlds.len() as u32,
+        );
+        Ok(())
+    }
+
+    fn write(&mut self, field: Field, worlds: &[usize], values: &[f64]) -> Result<(), PhysicsError> {
+        if !field.writable() {
+            return Err(PhysicsError::ReadOnly { field: field.name() });
+        }
+        self.check_worlds(worlds)?;
+        let expected: usize = worlds.iter().map(|&w| field.size(&self.models[w])).sum();
+        if values.len() != expected {
+            return Err(PhysicsError::Length { field: field.name(), expected, got: values.len() });
+        }
+        if expected == 0 {
+            return Ok(());
+        }
+        let k = data_index(field);
+        let mut idx = Vec::with_capacity(expected);
+        for &w in worlds {
+            let at = self.base[w] + self.slots[self.world_slot[w]].data_offsets[k];
+            idx.extend((0..field.size(&self.models[w])).map(|i| (at + i) as u32));
+        }
+        let vals: Vec<f32> = values.iter().map(|&x| x as f32).collect();
+        let idx = upload_u32(&self.client, &idx);
+        let vals = Buf { handle: self.client.create_from_slice(f32::as_bytes(&vals)), len: vals.len() };
+        kernel::scatter_kernel::launch::<R>(
+            &self.client,
+            self.cubes(expected),
+            CubeDim::new_1d(CUBE),
+            self.d.arg(),
+            idx.arg(),
+            vals.arg(),
+            expected as u32,
+        );
+        Ok(())
+    }
+
+    fn read(&self, field: Field, out: &mut [f64]) -> Result<(), PhysicsError> {
+        let expected = self.layout.len(field);
+        if out.len() != expected {
+            return Err(PhysicsError::Length { field: field.name(), expected, got: out.len() });
+        }
+        if expected == 0 {
+            return Ok(());
+        }
+        let n = self.models.len();
+        let dst = Buf { handle: self.client.empty(4 * expected), len: expected };
+        let tab = &self.gather[field as usize];
+        kernel::gather_kernel::launch::<R>(
+            &self.client,
+            self.cubes(n),
+            CubeDim::new_1d(CUBE),
+            self.d.arg(),
+            tab.arg(),
+            dst.arg(),
+            n as u32,
+        );
+        for (o, &x) in out.iter_mut().zip(&self.download(&dst)) {
+            *o = x as f64;
+        }
+        Ok(())
+    }
+
+    fn kinematics(&mut self) {
+        let n = self.models.len();
+        kernel::kinematics_kernel::launch::<R>(
+            &self.client,
+            self.cubes(n),
+            CubeDim::new_1d(CUBE),
+            self.mi.arg(),
+            self.mf.arg(),
+            self.wt.arg(),
+            self.d.arg(),
+            n as u32,
+        );
+    }
+
+    fn contacts(&self, ncon: &mut [usize], dropped: &mut [usize]) -> Result<(), PhysicsError> {
+        let n = self.models.len();
+        for (name, got) in [("ncon", ncon.len()), ("dropped contacts", dropped.len())] {
+            if got != n {
+                return Err(PhysicsError::Length { field: name, expected: n, got });
+            }
+        }
+        // No model with contacts is accepted (see `unsupported`).
+        ncon.fill(0);
+        dropped.fill(0);
+        Ok(())
+    }
+}
+
+#[allow(dead_code)]
+const _: () = assert!(NDATA == 37);
