@@ -73,28 +73,6 @@ fn position_scratch(m: &mut Model) -> Data {
     d
 }
 
-/// Per dof, the dofs of its kinematic tree (contiguous in MuJoCo's dof
-/// order); all dofs for every dof if some tree's are not contiguous.
-fn tree_dofs(m: &Model) -> Vec<std::ops::Range<usize>> {
-    let nv = m.nv;
-    let mut range = vec![(usize::MAX, 0usize, 0usize); m.nbody];
-    for i in 0..nv {
-        let r = &mut range[m.body_rootid[m.dof_bodyid[i]]];
-        *r = (r.0.min(i), r.1.max(i + 1), r.2 + 1);
-    }
-    let contiguous = range.iter().all(|&(lo, hi, n)| n == 0 || hi - lo == n);
-    (0..nv)
-        .map(|i| {
-            if contiguous {
-                let r = range[m.body_rootid[m.dof_bodyid[i]]];
-                r.0..r.1
-            } else {
-                0..nv
-            }
-        })
-        .collect()
-}
-
 /// `dof_invweight0` and `body_invweight0`. The solves with M run on the
 /// kinematic tree concerned only (M is block-diagonal by tree), which gives
 /// the full solves' numbers bit for bit in O(nv x tree size) instead of
@@ -132,13 +110,12 @@ fn inverse_diagonals(m: &mut Model) -> (Vec<f64>, Vec<f64>) {
     com_pos(m, &mut d);
     crb(m, &mut d);
     factor_m(m, &mut d);
-    let trees = tree_dofs(m);
     let solve = |x: &mut [f64], dofs: std::ops::Range<usize>| solve_ld_range(m, &d.qLD, &d.qLDiagInv, x, dofs);
     // Outside the range being solved, `x` holds stale values never read.
     let mut x = vec![0.0; nv];
     let mut minv_diag = vec![0.0; nv];
     for i in 0..nv {
-        let t = trees[i].clone();
+        let t = m.tree_dofs(m.dof_treeid[i]);
         x[t.clone()].fill(0.0);
         x[i] = 1.0;
         solve(&mut x, t);
@@ -152,7 +129,7 @@ fn inverse_diagonals(m: &mut Model) -> (Vec<f64>, Vec<f64>) {
         // The body's Jacobian is zero outside its tree's dofs (none for a
         // body welded to the world).
         let t = match m.last_dof_of_body(b) {
-            dof if dof >= 0 => trees[dof as usize].clone(),
+            dof if dof >= 0 => m.tree_dofs(m.dof_treeid[dof as usize]),
             _ => 0..0,
         };
         let mut diag = [0.0; 6];
@@ -278,7 +255,7 @@ mod tests {
         for (name, scene) in scenes {
             let mut m = Model::from_scene(&scene).expect("model");
             assert!(m.nv > 6, "{name}");
-            let per_tree = tree_dofs(&m).iter().any(|t| *t != (0..m.nv));
+            let per_tree = m.ntree > 1;
             if name == "trees" || name == "interleaved" {
                 assert_eq!(per_tree, name == "trees", "{name}");
             }
