@@ -109,9 +109,21 @@ pub const H_QPOS0: usize = 46;
 pub const H_QPOS_SPRING: usize = 47;
 /// `[timestep, gravity x, y, z]`.
 pub const H_OPT: usize = 48;
+/// `ngeom`.
+pub const H_NGEOM: usize = 49;
+/// Contact capacity of a world (`Model::ncon_max`).
+pub const H_NCONMAX: usize = 50;
+/// Constraint-row capacity of a world (`Model::nefc_max`).
+pub const H_NEFCMAX: usize = 51;
+/// Offset in `mi` of the model's collision block (`collide::C_*`,
+/// relative to it): geoms, candidate pairs and their mixed parameters.
+pub const H_COL: usize = 52;
+/// Offset in `mi` of the model's constraint block (`constraint::K_*`,
+/// relative to it): limits, friction loss, solver options.
+pub const H_CON: usize = 53;
 
 // ---- header: Data arrays (offsets inside a world's slab) ----
-pub const D_FIRST: usize = 49;
+pub const D_FIRST: usize = 54;
 pub const D_TIME: usize = D_FIRST;
 pub const D_QPOS: usize = D_FIRST + 1;
 pub const D_QVEL: usize = D_FIRST + 2;
@@ -150,8 +162,32 @@ pub const D_QH: usize = D_FIRST + 34;
 pub const D_QHDIAGINV: usize = D_FIRST + 35;
 /// `nv` numbers of scratch (Euler's acceleration).
 pub const D_SCRATCH: usize = D_FIRST + 36;
+/// Geom frames: `3 ngeom`, `9 ngeom`.
+pub const D_GEOM_XPOS: usize = D_FIRST + 37;
+pub const D_GEOM_XMAT: usize = D_FIRST + 38;
+/// `[ncon, contacts dropped for want of capacity]` (whole numbers as f32).
+pub const D_NCON: usize = D_FIRST + 39;
+/// `ncon_max` contact records of [`CON_STRIDE`] numbers (`CON_*`).
+pub const D_CONTACT: usize = D_FIRST + 40;
 /// Number of `Data` arrays in a slab.
-pub const NDATA: usize = 37;
+pub const NDATA: usize = 41;
+
+// ---- one contact record (`mjContact`) in a slab's `contact` array ----
+pub const CON_DIST: usize = 0;
+pub const CON_POS: usize = 1;
+/// Rows: normal (from geom 1 to geom 2), then the two tangents.
+pub const CON_FRAME: usize = 4;
+pub const CON_INCLUDEMARGIN: usize = 13;
+pub const CON_FRICTION: usize = 14;
+pub const CON_SOLREF: usize = 19;
+pub const CON_SOLREFFRICTION: usize = 21;
+pub const CON_SOLIMP: usize = 23;
+pub const CON_DIM: usize = 28;
+pub const CON_GEOM1: usize = 29;
+pub const CON_GEOM2: usize = 30;
+/// 1 when the contact lies in the gap (`dist > includemargin`), else 0.
+pub const CON_EXCLUDE: usize = 31;
+pub const CON_STRIDE: usize = 32;
 /// Integers in one model header.
 pub const HEADER_LEN: usize = D_FIRST + NDATA;
 
@@ -197,6 +233,10 @@ pub fn data_fields(m: &Model) -> [(&'static str, usize); NDATA] {
         ("qH", nm),
         ("qHDiagInv", nv),
         ("scratch", nv),
+        ("geom_xpos", 3 * m.ngeom),
+        ("geom_xmat", 9 * m.ngeom),
+        ("ncon", 2),
+        ("contact", CON_STRIDE * m.ncon_max),
     ]
 }
 
@@ -238,13 +278,13 @@ pub struct Store {
 }
 
 impl Store {
-    fn ints(&mut self, v: impl IntoIterator<Item = i32>) -> i32 {
+    pub(crate) fn ints(&mut self, v: impl IntoIterator<Item = i32>) -> i32 {
         let at = self.mi.len();
         self.mi.extend(v);
         at as i32
     }
 
-    fn reals(&mut self, v: impl IntoIterator<Item = f64>) -> i32 {
+    pub(crate) fn reals(&mut self, v: impl IntoIterator<Item = f64>) -> i32 {
         let at = self.mf.len();
         self.mf.extend(v.into_iter().map(|x| x as f32));
         at as i32
@@ -320,6 +360,11 @@ impl Store {
         hd[H_QPOS0] = self.reals(m.qpos0.iter().copied());
         hd[H_QPOS_SPRING] = self.reals(m.qpos_spring.iter().copied());
         hd[H_OPT] = self.reals([m.opt.timestep, m.opt.gravity[0], m.opt.gravity[1], m.opt.gravity[2]]);
+        hd[H_NGEOM] = m.ngeom as i32;
+        hd[H_NCONMAX] = m.ncon_max as i32;
+        hd[H_NEFCMAX] = m.nefc_max as i32;
+        hd[H_COL] = crate::collide::push_block(self, m);
+        hd[H_CON] = crate::constraint::push_block(self, m);
 
         let mut data_offsets = [0usize; NDATA];
         let mut at = 0;

@@ -11,6 +11,8 @@
 //! friction loss, integrators other than Euler) are refused when the batch
 //! is built. See `docs/gpu.md`.
 
+pub mod collide;
+pub mod constraint;
 pub mod kernel;
 pub mod layout;
 
@@ -566,4 +568,4 @@ impl<R: Runtime> Physics for GpuPhysics<R> {
 }
 
 #[allow(dead_code)]
-const _: () = assert!(NDATA == 37);
+const _: () = assert!(NDATA == 41);
