@@ -5,9 +5,7 @@
 //!
 //! Prints, per batch size, the first-call latency (building the batch:
 //! device, upload; then the first step, which compiles the kernel), the
-//! GPU rate with one step per launch (the default) and with 8 (lavapipe
-//! may cut a launch's loops short: then "cut short"), and the CPU rate on
-//! the global rayon pool. World-steps per second count every
+//! GPU rate, and the CPU rate on the global rayon pool. World-steps per second count every
 //! world's step.
 
 use std::sync::Arc;
@@ -32,7 +30,7 @@ fn main() {
         })
         .collect();
     println!("{steps} steps, mixed batch of {} environments, {} cores", envs.len(), cores());
-    println!("worlds | first call: build + first step (s) | gpu 1 step/launch | gpu 8 steps/launch | cpu | (world-steps/s)");
+    println!("worlds | first call: build + first step (s) | gpu | cpu | (world-steps/s)");
     for n in sizes {
         let models: Vec<_> = (0..n).map(|w| envs[w % envs.len()].clone()).collect();
         let t = Instant::now();
@@ -47,14 +45,10 @@ fn main() {
             (n * k) as f64 / t.elapsed().as_secs_f64()
         };
         let single = rate(&mut g, steps);
-        g.set_steps_per_launch(8);
-        let fused = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| rate(&mut g, steps)))
-            .map(|r| format!("{r:12.0}"))
-            .unwrap_or_else(|_| format!("{:>12}", "cut short"));
         let mut c = CpuPhysics::from_models(models).expect("cpu");
         c.step(1);
         let cpu = rate(&mut c, steps);
-        println!("{n:6} | {built:.3} + {first:.3} | {single:12.0} | {fused} | {cpu:12.0}");
+        println!("{n:6} | {built:.3} + {first:.3} | {single:12.0} | {cpu:12.0}");
     }
 }
 

@@ -58,6 +58,7 @@ macro_rules! assign_fields {
         }
     };
 }
+pub(crate) use assign_fields;
 assign_fields!(V3Expand, x, y, z);
 assign_fields!(Q4Expand, w, x, y, z);
 assign_fields!(V6Expand, a0, a1, a2, l0, l1, l2);
@@ -345,18 +346,18 @@ fn cross_force(v: V6, f: V6) -> V6 {
 
 /// Header entry `k` of the model whose header starts at `h`.
 #[cube]
-fn hv(mi: &Array<i32>, h: usize, k: usize) -> usize {
+pub(crate) fn hv(mi: &Array<i32>, h: usize, k: usize) -> usize {
     mi[h + k] as usize
 }
 
 /// Where `Data` array `k` of the world whose slab starts at `b` begins in `d`.
 #[cube]
-fn dadr(mi: &Array<i32>, h: usize, b: usize, k: usize) -> usize {
+pub(crate) fn dadr(mi: &Array<i32>, h: usize, b: usize, k: usize) -> usize {
     b + mi[h + k] as usize
 }
 
 #[cube]
-fn disabled(mi: &Array<i32>, h: usize, bit: i32) -> bool {
+pub(crate) fn disabled(mi: &Array<i32>, h: usize, bit: i32) -> bool {
     (mi[h + H_DISABLE] & bit) != 0
 }
 
@@ -715,7 +716,7 @@ fn factor_ld(mi: &Array<i32>, d: &mut Array<f32>, h: usize, o_ld: usize, o_dinv:
 
 /// `x = (L'DL)^-1 x` in place at `d[o_x..]` (`solve_ld`).
 #[cube]
-fn solve_ld(mi: &Array<i32>, d: &mut Array<f32>, h: usize, o_ld: usize, o_dinv: usize, o_x: usize) {
+pub(crate) fn solve_ld(mi: &Array<i32>, d: &mut Array<f32>, h: usize, o_ld: usize, o_dinv: usize, o_x: usize) {
     let nv = hv(mi, h, H_NV);
     let a_dparent = hv(mi, h, H_DOF_PARENTID);
     let a_madr = hv(mi, h, H_DOF_MADR);
@@ -786,6 +787,8 @@ pub fn fwd_position(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usi
     com_pos(mi, mf, d, h, b);
     crb(mi, mf, d, h, b);
     factor_m(mi, d, h, b);
+    crate::collide::collision(mi, mf, d, h, b);
+    crate::constraint::make_constraint(mi, mf, d, h, b);
     transmission(mi, mf, d, h, b);
 }
 
@@ -995,13 +998,14 @@ pub fn rne(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: us
     }
 }
 
-/// `fwd_velocity` without constraint references.
+/// `fwd_velocity`.
 #[cube]
 pub fn fwd_velocity(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: usize) {
     actuator_velocity(mi, mf, d, h, b);
     com_vel(mi, d, h, b);
     passive(mi, mf, d, h, b);
     rne(mi, mf, d, h, b);
+    crate::constraint::reference_constraint(mi, d, h, b);
 }
 
 // ---- actuation, acceleration, integration ----------------------------------
@@ -1082,8 +1086,7 @@ pub fn actuation(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize,
 
 /// `fwd_acceleration`: `qfrc_smooth = passive - bias + applied + actuator`
 /// (no body wrenches: `xfrc_applied` is not part of the device state),
-/// `qacc_smooth = M^-1 qfrc_smooth`; then `fwd_constraint` without rows:
-/// `qacc = qacc_smooth`.
+/// `qacc_smooth = M^-1 qfrc_smooth`.
 #[cube]
 pub fn fwd_acceleration(mi: &Array<i32>, d: &mut Array<f32>, h: usize, b: usize) {
     let nv = hv(mi, h, H_NV);
@@ -1093,25 +1096,23 @@ pub fn fwd_acceleration(mi: &Array<i32>, d: &mut Array<f32>, h: usize, b: usize)
     let o_act = dadr(mi, h, b, D_QFRC_ACTUATOR);
     let o_sm = dadr(mi, h, b, D_QFRC_SMOOTH);
     let o_as = dadr(mi, h, b, D_QACC_SMOOTH);
-    let o_qacc = dadr(mi, h, b, D_QACC);
     for i in 0..nv {
         let f = d[o_pas + i] - d[o_bias + i] + d[o_app + i] + d[o_act + i];
         d[o_sm + i] = f;
         d[o_as + i] = f;
     }
     solve_ld(mi, d, h, dadr(mi, h, b, D_QLD), dadr(mi, h, b, D_QLDIAGINV), o_as);
-    for i in 0..nv {
-        d[o_qacc + i] = d[o_as + i];
-    }
 }
 
-/// `forward` of the smooth dynamics.
+/// `forward` up to the constraint solver: every stage, then the start of
+/// the solve (`solver_init`); `solver_iterate` and `solver_finish` end it.
 #[cube]
-pub fn forward(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: usize) {
+pub fn forward_pre(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: usize) {
     fwd_position(mi, mf, d, h, b);
     fwd_velocity(mi, mf, d, h, b);
     actuation(mi, mf, d, h, b);
     fwd_acceleration(mi, d, h, b);
+    crate::constraint::solver_init(mi, d, h, b);
 }
 
 /// `integrate_pos` with the velocity at `d[o_v..]` over `dt`.
@@ -1166,9 +1167,9 @@ pub fn euler(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: 
         }
         factor_ld(mi, d, h, o_qh, o_hinv);
         let o_sm = dadr(mi, h, b, D_QFRC_SMOOTH);
+        let o_qc = dadr(mi, h, b, D_QFRC_CONSTRAINT);
         for i in 0..nv {
-            // + qfrc_constraint, which is zero without rows.
-            d[o_acc + i] = d[o_sm + i] + 0.0;
+            d[o_acc + i] = d[o_sm + i] + d[o_qc + i];
         }
         solve_ld(mi, d, h, o_qh, o_hinv, o_acc);
     } else {
@@ -1185,8 +1186,8 @@ pub fn euler(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: 
     d[o_t] += dt;
 }
 
-/// `reset_data`: `qpos0`, zero velocity, controls, applied forces, `qacc`
-/// and time; mocap bodies at their model pose.
+/// `reset_data`: `qpos0`, zero velocity, controls, applied forces, `qacc`,
+/// the warm start and time; mocap bodies at their model pose.
 #[cube]
 pub fn reset_world(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: usize) {
     let nq = hv(mi, h, H_NQ);
@@ -1208,10 +1209,12 @@ pub fn reset_world(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usiz
     for i in 0..nq {
         d[o_qpos + i] = mf[f_qpos0 + i];
     }
+    let o_ws = dadr(mi, h, b, D_QACC_WARMSTART);
     for i in 0..nv {
         d[o_qvel + i] = 0.0;
         d[o_qacc + i] = 0.0;
         d[o_app + i] = 0.0;
+        d[o_ws + i] = 0.0;
     }
     for i in 0..nu {
         d[o_ctrl + i] = 0.0;
@@ -1230,7 +1233,7 @@ pub fn reset_world(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usiz
 
 /// MuJoCo's `mju_isBad` in f32: NaN, or beyond `MAX_VAL` (infinities too).
 #[cube]
-fn is_bad(x: f32) -> bool {
+pub(crate) fn is_bad(x: f32) -> bool {
     f32::is_nan(x) || x > MAX_VAL_F32 || x < -MAX_VAL_F32
 }
 
@@ -1255,7 +1258,7 @@ fn first_bad(d: &Array<f32>, o: usize, n: usize) -> usize {
 /// (field, index, value, time) in world `w`'s record list and resets the
 /// world unless autoreset is disabled. Returns whether it was bad.
 #[cube]
-fn check(
+pub(crate) fn check(
     mi: &Array<i32>,
     mf: &Array<f32>,
     d: &mut Array<f32>,
@@ -1279,7 +1282,7 @@ fn check(
     let i = first_bad(d, o, n);
     let bad = i < n;
     if bad {
-        let c = cnt[2 * w] as usize;
+        let c = cnt[CNT * w + CNT_FOUND] as usize;
         if c < cap {
             let r = 4 * (w * cap + c);
             rec[r] = field as f32;
@@ -1287,7 +1290,7 @@ fn check(
             rec[r + 2] = d[o + i];
             rec[r + 3] = d[dadr(mi, h, b, D_TIME)];
         }
-        cnt[2 * w] = cnt[2 * w] + 1;
+        cnt[CNT * w + CNT_FOUND] = cnt[CNT * w + CNT_FOUND] + 1;
         if mi[h + H_AUTORESET] != 0 {
             reset_world(mi, mf, d, h, b);
         }
@@ -1297,7 +1300,7 @@ fn check(
 
 /// `mj_checkPos` then `mj_checkVel`.
 #[cube]
-fn check_state(
+pub(crate) fn check_state(
     mi: &Array<i32>,
     mf: &Array<f32>,
     d: &mut Array<f32>,
@@ -1314,20 +1317,38 @@ fn check_state(
 
 // ---- kernels ---------------------------------------------------------------
 
-/// `nstep` checked steps of every world (one thread per world): step `k`
-/// first takes its controls from `seq` when `use_seq` is 1 (global step
-/// `k0 + k` of a control sequence whose per-step length is `seq_len`), then
-/// checks the state, runs `forward`, checks `qacc` (redoing `forward` after a
-/// reset) and integrates with Euler. With `final_check` the state left is
-/// checked as the next step would check it. Instabilities go to `rec`
-/// (`cap` records of 4 numbers per world, for the whole call), their number
-/// to `cnt[2 w]`, the steps completed to `cnt[2 w + 1]` (both zeroed by the
-/// call's first launch, `k0 == 0`).
+/// Per-world counters in `cnt` (`CNT` u32 per world): instabilities found
+/// in the call, steps completed, whether the world redoes its step's
+/// `forward` (a bad `qacc` reset it), whether its solve is still running.
+pub const CNT: usize = 4;
+pub const CNT_FOUND: usize = 0;
+pub const CNT_STEPS: usize = 1;
+pub const CNT_REDO: usize = 2;
+pub const CNT_PENDING: usize = 3;
+
+/// Kernel modes: a step's first pass (controls, checks), its redo pass
+/// (worlds whose `qacc` was bad run `forward` again), a plain `forward`.
+pub const MODE_STEP: u32 = 0;
+pub const MODE_REDO: u32 = 1;
+pub const MODE_FORWARD: u32 = 2;
+
+/// Whether world `w` takes part in a launch of `mode`.
+#[cube]
+fn runs(cnt: &Array<u32>, w: usize, mode: u32) -> bool {
+    mode != MODE_REDO || cnt[CNT * w + CNT_REDO] != 0
+}
+
+/// The first part of a step of every world (one thread per world): in
+/// `MODE_STEP`, the controls of step `k` of a control sequence when
+/// `use_seq` is 1 (per-step length `seq_len`), `mj_checkPos` /
+/// `mj_checkVel`; then `forward` up to the start of the solve. `first`
+/// zeroes the call's counters. Instabilities go to `rec` (`cap` records of
+/// 4 numbers per world for the whole call).
 ///
 /// World table `wt`: per world, its model's header offset in `mi`, its
 /// slab's offset in `d` and its control offset in flat control arrays.
 #[cube(launch)]
-pub fn step_kernel(
+pub fn pre_kernel(
     mi: &Array<i32>,
     mf: &Array<f32>,
     wt: &Array<u32>,
@@ -1336,11 +1357,11 @@ pub fn step_kernel(
     rec: &mut Array<f32>,
     cnt: &mut Array<u32>,
     nworld: u32,
-    nstep: u32,
-    k0: u32,
+    k: u32,
     seq_len: u32,
     use_seq: u32,
-    final_check: u32,
+    mode: u32,
+    first: u32,
     cap: u32,
 ) {
     let w = ABSOLUTE_POS;
@@ -1348,48 +1369,105 @@ pub fn step_kernel(
         let h = wt[3 * w] as usize;
         let b = wt[3 * w + 1] as usize;
         let co = wt[3 * w + 2] as usize;
-        let cap = cap as usize;
-        let nu = hv(mi, h, H_NU);
-        let o_ctrl = dadr(mi, h, b, D_CTRL);
-        if k0 == 0 {
-            cnt[2 * w] = 0;
-            cnt[2 * w + 1] = 0;
+        if first != 0 {
+            cnt[CNT * w + CNT_FOUND] = 0;
+            cnt[CNT * w + CNT_STEPS] = 0;
+            cnt[CNT * w + CNT_REDO] = 0;
         }
-        for k in 0..nstep {
-            if use_seq != 0 {
-                let at = ((k0 + k) * seq_len) as usize + co;
-                for i in 0..nu {
-                    d[o_ctrl + i] = seq[at + i];
+        if runs(cnt, w, mode) {
+            if mode == MODE_STEP {
+                if use_seq != 0 {
+                    let nu = hv(mi, h, H_NU);
+                    let o_ctrl = dadr(mi, h, b, D_CTRL);
+                    let at = (k * seq_len) as usize + co;
+                    for i in 0..nu {
+                        d[o_ctrl + i] = seq[at + i];
+                    }
                 }
+                check_state(mi, mf, d, rec, cnt, h, b, w, cap as usize);
             }
-            check_state(mi, mf, d, rec, cnt, h, b, w, cap);
-            // forward; on a bad qacc the world was reset: forward again.
-            // (A loop, so that the kernel holds one copy of forward.)
-            let mut pass: u32 = 0;
-            while pass < 2 {
-                forward(mi, mf, d, h, b);
-                pass += 1;
-                if pass == 1 && !check(mi, mf, d, rec, cnt, h, b, w, cap, FIELD_QACC) {
-                    pass = 2;
-                }
-            }
-            euler(mi, mf, d, h, b);
-            cnt[2 * w + 1] = cnt[2 * w + 1] + 1;
-        }
-        if final_check != 0 {
-            check_state(mi, mf, d, rec, cnt, h, b, w, cap);
+            forward_pre(mi, mf, d, h, b);
         }
     }
 }
 
-/// `forward` of every world's current state (no step, no checks).
+/// Up to `n` iterations of every taking-part world's constraint solve;
+/// `cnt[CNT_PENDING]` says whether it is still running.
 #[cube(launch)]
-pub fn forward_kernel(mi: &Array<i32>, mf: &Array<f32>, wt: &Array<u32>, d: &mut Array<f32>, nworld: u32) {
+pub fn solve_kernel(
+    mi: &Array<i32>,
+    mf: &Array<f32>,
+    wt: &Array<u32>,
+    d: &mut Array<f32>,
+    cnt: &mut Array<u32>,
+    nworld: u32,
+    n: u32,
+    mode: u32,
+) {
     let w = ABSOLUTE_POS;
     if w < nworld as usize {
         let h = wt[3 * w] as usize;
         let b = wt[3 * w + 1] as usize;
-        forward(mi, mf, d, h, b);
+        let mut pending: u32 = 0;
+        if runs(cnt, w, mode) {
+            crate::constraint::solver_iterate(mi, mf, d, h, b, n);
+            if d[dadr(mi, h, b, D_NEFC) + N_DONE] == 0.0 {
+                pending = 1;
+            }
+        }
+        cnt[CNT * w + CNT_PENDING] = pending;
+    }
+}
+
+/// The end of a step: `qfrc_constraint`; in `MODE_STEP` `mj_checkAcc`
+/// (a bad `qacc` resets the world, unless autoreset is off, and marks it to
+/// redo `forward` in the `MODE_REDO` pass, which then integrates); the warm
+/// start of the next solve; Euler. With `final_check` (on the call's last
+/// redo pass) the state left is checked as the next step would check it.
+/// In `MODE_FORWARD`, `qfrc_constraint` only.
+#[cube(launch)]
+pub fn post_kernel(
+    mi: &Array<i32>,
+    mf: &Array<f32>,
+    wt: &Array<u32>,
+    d: &mut Array<f32>,
+    rec: &mut Array<f32>,
+    cnt: &mut Array<u32>,
+    nworld: u32,
+    mode: u32,
+    final_check: u32,
+    cap: u32,
+) {
+    let w = ABSOLUTE_POS;
+    if w < nworld as usize {
+        let h = wt[3 * w] as usize;
+        let b = wt[3 * w + 1] as usize;
+        let cap = cap as usize;
+        if runs(cnt, w, mode) {
+            crate::constraint::solver_finish(mi, d, h, b);
+            let mut advance = mode != MODE_FORWARD;
+            if mode == MODE_STEP {
+                if check(mi, mf, d, rec, cnt, h, b, w, cap, FIELD_QACC) {
+                    cnt[CNT * w + CNT_REDO] = 1;
+                    advance = false;
+                }
+            } else {
+                cnt[CNT * w + CNT_REDO] = 0;
+            }
+            if advance {
+                let nv = hv(mi, h, H_NV);
+                let o_qacc = dadr(mi, h, b, D_QACC);
+                let o_ws = dadr(mi, h, b, D_QACC_WARMSTART);
+                for i in 0..nv {
+                    d[o_ws + i] = d[o_qacc + i];
+                }
+                euler(mi, mf, d, h, b);
+                cnt[CNT * w + CNT_STEPS] = cnt[CNT * w + CNT_STEPS] + 1;
+            }
+        }
+        if final_check != 0 {
+            check_state(mi, mf, d, rec, cnt, h, b, w, cap);
+        }
     }
 }
 

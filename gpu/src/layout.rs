@@ -42,6 +42,12 @@ pub const DISABLE_DAMPER: i32 = disable::DAMPER as i32;
 pub const DISABLE_GRAVITY: i32 = disable::GRAVITY as i32;
 pub const DISABLE_CLAMPCTRL: i32 = disable::CLAMPCTRL as i32;
 pub const DISABLE_ACTUATION: i32 = disable::ACTUATION as i32;
+pub const DISABLE_CONSTRAINT: i32 = disable::CONSTRAINT as i32;
+pub const DISABLE_FRICTIONLOSS: i32 = disable::FRICTIONLOSS as i32;
+pub const DISABLE_LIMIT: i32 = disable::LIMIT as i32;
+pub const DISABLE_CONTACT: i32 = disable::CONTACT as i32;
+pub const DISABLE_WARMSTART: i32 = disable::WARMSTART as i32;
+pub const DISABLE_REFSAFE: i32 = disable::REFSAFE as i32;
 
 /// `mjMINVAL` (1e-15) in f32.
 pub const MINVAL_F32: f32 = 1e-15;
@@ -169,8 +175,69 @@ pub const D_GEOM_XMAT: usize = D_FIRST + 38;
 pub const D_NCON: usize = D_FIRST + 39;
 /// `ncon_max` contact records of [`CON_STRIDE`] numbers (`CON_*`).
 pub const D_CONTACT: usize = D_FIRST + 40;
+/// Constraint rows: `efc_J` dense (`nefc_max x nv`), then per row
+/// [`EFC_STRIDE`] numbers (`E_*`).
+pub const D_EFC_J: usize = D_FIRST + 41;
+pub const D_EFC: usize = D_FIRST + 42;
+/// `N_*`: row count, solver counters and costs.
+pub const D_NEFC: usize = D_FIRST + 43;
+pub const D_QACC_WARMSTART: usize = D_FIRST + 44;
+pub const D_QFRC_CONSTRAINT: usize = D_FIRST + 45;
+/// The solver's vectors (`S_*` times nv) and its dense Hessian (nv x nv).
+pub const D_SOLVER: usize = D_FIRST + 46;
+/// A contact's point Jacobian difference (6 x nv).
+pub const D_CONS_JAC: usize = D_FIRST + 47;
 /// Number of `Data` arrays in a slab.
-pub const NDATA: usize = 41;
+pub const NDATA: usize = 48;
+
+// ---- one constraint row in a slab's `efc` array (MuJoCo's `efc_*`) ----
+pub const E_TYPE: usize = 0;
+pub const E_ID: usize = 1;
+pub const E_POS: usize = 2;
+pub const E_MARGIN: usize = 3;
+pub const E_FRICTIONLOSS: usize = 4;
+/// `efc_KBIP`: stiffness, damping, impedance, its derivative.
+pub const E_K: usize = 5;
+pub const E_B: usize = 6;
+pub const E_IMP: usize = 7;
+pub const E_IMPP: usize = 8;
+pub const E_DIAGAPPROX: usize = 9;
+pub const E_R: usize = 10;
+pub const E_D: usize = 11;
+pub const E_VEL: usize = 12;
+pub const E_AREF: usize = 13;
+pub const E_FORCE: usize = 14;
+/// `mjtConstraintState` code.
+pub const E_STATE: usize = 15;
+/// The solver's `J qacc - aref`, `J search` and the previous state.
+pub const E_JAR: usize = 16;
+pub const E_JV: usize = 17;
+pub const E_STATE_PREV: usize = 18;
+pub const EFC_STRIDE: usize = 19;
+
+// ---- the `nefc` array ----
+pub const N_NEFC: usize = 0;
+/// Rows that did not fit `nefc_max` (MuJoCo's `mjWARN_CNSTRFULL`).
+pub const N_OVERFLOW: usize = 1;
+pub const N_NITER: usize = 2;
+pub const N_COST: usize = 3;
+pub const N_START_COST: usize = 4;
+/// 1 once the solve of this step has converged or run out of iterations.
+pub const N_DONE: usize = 5;
+pub const N_WARMSTARTED: usize = 6;
+pub const NEFC_LEN: usize = 7;
+
+// ---- the solver's vectors, in units of nv inside `solver` ----
+pub const S_MA: usize = 0;
+pub const S_MV: usize = 1;
+pub const S_GRAD: usize = 2;
+pub const S_MGRAD: usize = 3;
+pub const S_SEARCH: usize = 4;
+pub const S_QFRC: usize = 5;
+pub const S_GRAD_PREV: usize = 6;
+pub const S_MGRAD_PREV: usize = 7;
+/// The dense Hessian (and its Cholesky factor) follows the vectors.
+pub const S_H: usize = 8;
 
 // ---- one contact record (`mjContact`) in a slab's `contact` array ----
 pub const CON_DIST: usize = 0;
@@ -237,6 +304,13 @@ pub fn data_fields(m: &Model) -> [(&'static str, usize); NDATA] {
         ("geom_xmat", 9 * m.ngeom),
         ("ncon", 2),
         ("contact", CON_STRIDE * m.ncon_max),
+        ("efc_J", m.nefc_max * nv),
+        ("efc", EFC_STRIDE * m.nefc_max),
+        ("nefc", NEFC_LEN),
+        ("qacc_warmstart", nv),
+        ("qfrc_constraint", nv),
+        ("solver", S_H * nv + nv * nv),
+        ("cons_jac", 6 * nv),
     ]
 }
 

@@ -31,6 +31,10 @@ use layout::{data_fields, data_index, ModelSlot, Store, FIELD_QACC, FIELD_QPOS, 
 pub use cubecl;
 pub use cubecl::wgpu::WgpuRuntime;
 
+/// Solver iterations per launch on a CPU adapter (lavapipe bounds a
+/// launch's loops; a catalogue model's iteration takes a few thousand).
+pub const LAVAPIPE_SOLVER_ITERATIONS: u32 = 2;
+
 /// Threads per workgroup (cube) of the per-world kernels.
 const CUBE: u32 = 64;
 
@@ -51,10 +55,7 @@ pub enum GpuError {
 }
 
 /// What of `m` the GPU backend cannot simulate, if anything (the first
-/// reason found). Milestone 1 needs models without constraint rows: every
-/// contact, joint limit and friction loss disabled or absent (e.g.
-/// `m.opt.disableflags |= disable::CONSTRAINT`), the Euler integrator, and
-/// actuators with joint transmissions and no dynamics.
+/// reason found): see `docs/gpu.md` ("What is refused").
 pub fn unsupported(m: &Model) -> Option<String> {
     if !m.disabled(disable::CONSTRAINT) {
         let contacts =
@@ -62,19 +63,9 @@ pub fn unsupported(m: &Model) -> Option<String> {
         if contacts || m.npair > 0 && !m.disabled(disable::CONTACT) {
             return Some("contacts (collision is not on the GPU yet; disable contacts or constraints)".into());
         }
-        if !m.disabled(disable::LIMIT) {
-            if let Some(j) = m.jnt_limited.iter().position(|&l| l) {
-                return Some(format!("joint limits (joint '{}' is limited)", m.names_jnt[j]));
-            }
-        }
-        if !m.disabled(disable::FRICTIONLOSS) {
-            if let Some(i) = m.dof_frictionloss.iter().position(|&f| f > 0.0) {
-                return Some(format!("friction loss (dof {i})"));
-            }
-        }
     }
-    if m.has_constraints() {
-        return Some("constraint rows".into());
+    if let Some(what) = constraint::unsupported(m) {
+        return Some(what);
     }
     if m.opt.integrator != Integrator::Euler {
         return Some(format!("the {:?} integrator (only Euler is on the GPU yet)", m.opt.integrator));
@@ -88,6 +79,21 @@ pub fn unsupported(m: &Model) -> Option<String> {
         }
     }
     None
+}
+
+/// One world's constraint counts after a `forward` or step
+/// ([`GpuPhysics::solver_counts`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverCounts {
+    /// Constraint rows (MuJoCo's `nefc`).
+    pub nefc: usize,
+    /// Rows beyond the capacity `Model::nefc_max`, not made (`mjWARN_CNSTRFULL`).
+    pub overflow: usize,
+    /// Solver iterations (`solver_niter`).
+    pub niter: usize,
+    pub warmstarted: bool,
+    /// Primal cost at the end of the solve.
+    pub cost: f64,
 }
 
 /// Offset and length of one device buffer's array.
@@ -130,8 +136,11 @@ pub struct GpuPhysics<R: Runtime = WgpuRuntime> {
     no_seq: Buf,
     rec: Buf,
     cnt: Buf,
-    /// Steps per launch of the step kernel.
-    chunk: usize,
+    /// Solver iterations per launch of the solve kernel (all by default;
+    /// a few on devices that bound a launch's loops, see `docs/gpu.md`).
+    solver_chunk: u32,
+    /// Why the device's state is no longer trusted, once it is not.
+    fault: Option<String>,
     found: Vec<Vec<Instability>>,
     warnings: Vec<Instability>,
 }
@@ -141,7 +150,15 @@ impl GpuPhysics<WgpuRuntime> {
     /// when there is no adapter or a model is not supported.
     pub fn from_models(models: Vec<Arc<Model>>) -> Result<Self, GpuError> {
         let client = wgpu_client()?;
-        GpuPhysics::with_client(client, models)
+        // Only a CPU adapter (lavapipe) when wgpu lists no GPU of any kind:
+        // then bound each launch's loops (see `set_solver_iterations_per_launch`).
+        let backend = *client.info();
+        let gpus: usize = (0..3).map(|t| WgpuRuntime::enumerate_devices(t, &backend).len()).sum();
+        let mut p = GpuPhysics::with_client(client, models)?;
+        if gpus == 0 {
+            p.set_solver_iterations_per_launch(LAVAPIPE_SOLVER_ITERATIONS);
+        }
+        Ok(p)
     }
 
     /// `n` worlds of one model on the default wgpu device.
@@ -232,9 +249,8 @@ impl<R: Runtime> GpuPhysics<R> {
         let mf = Buf { handle: client.create_from_slice(f32::as_bytes(&mf_data)), len: mf_data.len() };
         let wt = upload_u32(&client, &wt);
         let no_seq = Buf { handle: client.create_from_slice(f32::as_bytes(&[0.0f32])), len: 1 };
-        let cnt = upload_u32(&client, &vec![0u32; 2 * nworld]);
-        let chunk = 1;
-        let rec = record_buffer(&client, chunk, nworld);
+        let cnt = upload_u32(&client, &vec![0u32; kernel::CNT * nworld]);
+        let rec = record_buffer(&client, 1, nworld);
         let mut p = GpuPhysics {
             client,
             models,
@@ -250,7 +266,8 @@ impl<R: Runtime> GpuPhysics<R> {
             no_seq,
             rec,
             cnt,
-            chunk,
+            solver_chunk: u32::MAX,
+            fault: None,
             found: vec![Vec::new(); nworld],
             warnings: Vec::new(),
         };
@@ -259,14 +276,30 @@ impl<R: Runtime> GpuPhysics<R> {
         Ok(p)
     }
 
-    /// Sets how many steps one launch of the step kernel runs (at least 1;
-    /// 1 by default). Results do not depend on it. More steps per launch
-    /// save launches, but Mesa's lavapipe ends a shader's loops after 65535
-    /// iterations in all (a catalogue step takes about 1,500 to 6,000 per
-    /// group of 8 worlds), so the default is one step; a step call whose
-    /// launches were cut short panics rather than return a wrong state.
-    pub fn set_steps_per_launch(&mut self, n: usize) {
-        self.chunk = n.max(1);
+    /// Sets how many constraint-solver iterations one launch of the solve
+    /// kernel runs (at least 1; all of them by default, so a step is three
+    /// launches). Results do not depend on it. Mesa's lavapipe ends a
+    /// shader's loops after 65535 iterations in all, so on a CPU adapter
+    /// [`GpuPhysics::from_models`] sets a few per launch and the host
+    /// relaunches until every world's solve is done (one read-back per
+    /// launch). A launch cut short all the same is reported as a device
+    /// failure (`PhysicsError::Device`), never as a state.
+    pub fn set_solver_iterations_per_launch(&mut self, n: u32) {
+        self.solver_chunk = n.max(1);
+    }
+
+    /// Why the batch's device state is no longer trusted (a launch that the
+    /// device cut short), if it is not: every later call then fails with
+    /// `PhysicsError::Device`.
+    pub fn fault(&self) -> Option<&str> {
+        self.fault.as_deref()
+    }
+
+    fn check_fault(&self) -> Result<(), PhysicsError> {
+        match &self.fault {
+            Some(f) => Err(PhysicsError::Device(f.clone())),
+            None => Ok(()),
+        }
     }
 
     /// The compute client (device) of the batch.
@@ -283,21 +316,56 @@ impl<R: Runtime> GpuPhysics<R> {
         &self.warnings
     }
 
-    /// Runs `forward` (every smooth stage, no integration, no checks) on
-    /// every world's current state: after it, [`GpuPhysics::read_data`] gives
-    /// `qM`, `qacc`, `qfrc_bias`, ... of the state as it is.
+    /// Runs `forward` (every stage, the constraint solve included; no
+    /// integration, no checks) on every world's current state: after it,
+    /// [`GpuPhysics::read_data`] gives `qM`, `qacc`, `efc`, ... of the state
+    /// as it is.
     pub fn forward(&mut self) {
         let n = self.models.len();
-        kernel::forward_kernel::launch::<R>(
+        self.launch_pre(None, 0, kernel::MODE_FORWARD, true);
+        self.launch_solve(kernel::MODE_FORWARD);
+        self.launch_post(kernel::MODE_FORWARD, false, 0);
+        let _ = n;
+    }
+
+    /// The first `len` numbers of slab array `k` of every world, world
+    /// after world (gathered on the device; `len` at most the array's).
+    fn per_world(&self, k: usize, len: usize) -> Vec<f32> {
+        let n = self.models.len();
+        let mut tab = Vec::with_capacity(3 * n);
+        for w in 0..n {
+            let s = &self.slots[self.world_slot[w]];
+            tab.extend([(self.base[w] + s.data_offsets[k]) as u32, (len * w) as u32, len as u32]);
+        }
+        let tab = upload_u32(&self.client, &tab);
+        let dst = Buf { handle: self.client.empty(4 * (len * n).max(1)), len: (len * n).max(1) };
+        kernel::gather_kernel::launch::<R>(
             &self.client,
             self.cubes(n),
             CubeDim::new_1d(CUBE),
-            self.mi.arg(),
-            self.mf.arg(),
-            self.wt.arg(),
             self.d.arg(),
+            tab.arg(),
+            dst.arg(),
             n as u32,
         );
+        self.download(&dst)
+    }
+
+    /// Per world: constraint rows of the last `forward` (`nefc`), rows that
+    /// did not fit `nefc_max`, solver iterations, whether the solve started
+    /// from the warm start.
+    pub fn solver_counts(&self) -> Result<Vec<SolverCounts>, PhysicsError> {
+        self.check_fault()?;
+        let v = self.per_world(layout::D_NEFC - layout::D_FIRST, layout::NEFC_LEN);
+        Ok(v.chunks_exact(layout::NEFC_LEN)
+            .map(|c| SolverCounts {
+                nefc: c[layout::N_NEFC] as usize,
+                overflow: c[layout::N_OVERFLOW] as usize,
+                niter: c[layout::N_NITER] as usize,
+                warmstarted: c[layout::N_WARMSTARTED] != 0.0,
+                cost: c[layout::N_COST] as f64,
+            })
+            .collect())
     }
 
     /// Any device `Data` array of every world by its MuJoCo name (`qM`,
@@ -324,29 +392,39 @@ impl<R: Runtime> GpuPhysics<R> {
         f32::from_bytes(&bytes)[..b.len].to_vec()
     }
 
-    /// Runs `n` steps in launches of at most `chunk` steps, with controls
-    /// from `seq` (uploaded) when given, and collects the instabilities
-    /// (one read-back per call).
-    fn run(&mut self, n: usize, seq: Option<&Buf>) -> &[Instability] {
-        for f in &mut self.found {
-            f.clear();
-        }
-        self.warnings.clear();
-        if n == 0 {
-            return &self.warnings;
-        }
+    fn launch_pre(&self, seq: Option<&Buf>, k: usize, mode: u32, first: bool) {
         let nworld = self.models.len();
-        let cap = record_cap(n);
-        if self.rec.len < 4 * cap * nworld {
-            self.rec = record_buffer(&self.client, n, nworld);
-        }
-        let seq_len = self.layout.len(Field::Ctrl);
-        let mut k0 = 0;
-        while k0 < n {
-            let k = self.chunk.min(n - k0);
-            let last = k0 + k == n;
-            let seq_buf = seq.unwrap_or(&self.no_seq);
-            kernel::step_kernel::launch::<R>(
+        kernel::pre_kernel::launch::<R>(
+            &self.client,
+            self.cubes(nworld),
+            CubeDim::new_1d(CUBE),
+            self.mi.arg(),
+            self.mf.arg(),
+            self.wt.arg(),
+            self.d.arg(),
+            seq.unwrap_or(&self.no_seq).arg(),
+            self.rec.arg(),
+            self.cnt.arg(),
+            nworld as u32,
+            k as u32,
+            self.layout.len(Field::Ctrl) as u32,
+            seq.is_some() as u32,
+            mode,
+            first as u32,
+            (self.rec.len / (4 * nworld)) as u32,
+        );
+    }
+
+    /// The solve kernel until every taking-part world's solve is done: one
+    /// launch when all iterations fit one, else launches of
+    /// `solver_chunk` iterations with a read-back of the pending flags.
+    fn launch_solve(&mut self, mode: u32) {
+        let nworld = self.models.len();
+        let most = self.models.iter().map(|m| m.opt.iterations as usize).max().unwrap_or(0).max(1);
+        let chunk = (self.solver_chunk as usize).min(most);
+        let launches = most.div_ceil(chunk);
+        for l in 0..launches {
+            kernel::solve_kernel::launch::<R>(
                 &self.client,
                 self.cubes(nworld),
                 CubeDim::new_1d(CUBE),
@@ -354,36 +432,85 @@ impl<R: Runtime> GpuPhysics<R> {
                 self.mf.arg(),
                 self.wt.arg(),
                 self.d.arg(),
-                seq_buf.arg(),
-                self.rec.arg(),
                 self.cnt.arg(),
                 nworld as u32,
-                k as u32,
-                k0 as u32,
-                seq_len as u32,
-                seq.is_some() as u32,
-                last as u32,
-                cap as u32,
+                chunk as u32,
+                mode,
             );
-            k0 += k;
+            if launches > 1 && l + 1 < launches {
+                let cnt = self.counts();
+                if (0..nworld).all(|w| cnt[kernel::CNT * w + kernel::CNT_PENDING] == 0) {
+                    break;
+                }
+            }
         }
-        let counts = u32::from_bytes(&self.client.read_one(self.cnt.handle.clone()).expect("device read")).to_vec();
-        for w in 0..nworld {
-            // A device that stops long loops (lavapipe ends a shader's loops
-            // after 65535 iterations in all) would leave steps undone:
-            // never silently.
-            assert!(
-                counts[2 * w + 1] as usize == n,
-                "gpu physics: world {w} ('{}') completed {} of {n} steps in its launches; the device cut the kernel's loops short \
-                 (lavapipe stops a shader after 65535 loop iterations): lower set_steps_per_launch",
+    }
+
+    fn launch_post(&self, mode: u32, final_check: bool, cap: usize) {
+        let nworld = self.models.len();
+        kernel::post_kernel::launch::<R>(
+            &self.client,
+            self.cubes(nworld),
+            CubeDim::new_1d(CUBE),
+            self.mi.arg(),
+            self.mf.arg(),
+            self.wt.arg(),
+            self.d.arg(),
+            self.rec.arg(),
+            self.cnt.arg(),
+            nworld as u32,
+            mode,
+            final_check as u32,
+            cap as u32,
+        );
+    }
+
+    fn counts(&self) -> Vec<u32> {
+        u32::from_bytes(&self.client.read_one(self.cnt.handle.clone()).expect("device read")).to_vec()
+    }
+
+    /// Runs `n` steps (per step: the first pass, the redo pass of worlds
+    /// whose `qacc` was bad) with controls from `seq` (uploaded) when given,
+    /// and collects the instabilities (one read-back per call).
+    fn run(&mut self, n: usize, seq: Option<&Buf>) -> &[Instability] {
+        for f in &mut self.found {
+            f.clear();
+        }
+        self.warnings.clear();
+        if n == 0 || self.fault.is_some() {
+            return &self.warnings;
+        }
+        let nworld = self.models.len();
+        let cap = record_cap(n);
+        if self.rec.len < 4 * cap * nworld {
+            self.rec = record_buffer(&self.client, n, nworld);
+        }
+        let cap = self.rec.len / (4 * nworld);
+        for k in 0..n {
+            self.launch_pre(seq, k, kernel::MODE_STEP, k == 0);
+            self.launch_solve(kernel::MODE_STEP);
+            self.launch_post(kernel::MODE_STEP, false, cap);
+            self.launch_pre(seq, k, kernel::MODE_REDO, false);
+            self.launch_solve(kernel::MODE_REDO);
+            self.launch_post(kernel::MODE_REDO, k + 1 == n, cap);
+        }
+        let counts = self.counts();
+        // A device that stops long loops (lavapipe ends a shader's loops
+        // after 65535 iterations in all) would leave steps undone: never
+        // silently. The state is then not trusted any more.
+        if let Some(w) = (0..nworld).find(|&w| counts[kernel::CNT * w + kernel::CNT_STEPS] as usize != n) {
+            self.fault = Some(format!(
+                "world {w} ('{}') completed {} of {n} steps: the device cut a kernel's loops short \
+                 (lavapipe stops a shader after 65535 loop iterations); lower set_solver_iterations_per_launch",
                 self.models[w].name,
-                counts[2 * w + 1]
-            );
+                counts[kernel::CNT * w + kernel::CNT_STEPS]
+            ));
+            return &self.warnings;
         }
-        if (0..nworld).any(|w| counts[2 * w] > 0) {
+        if (0..nworld).any(|w| counts[kernel::CNT * w] > 0) {
             let rec = self.download(&self.rec);
             for w in 0..nworld {
-                for r in 0..(counts[2 * w] as usize).min(cap) {
+                for r in 0..(counts[kernel::CNT * w] as usize).min(cap) {
                     let e = &rec[4 * (w * cap + r)..4 * (w * cap + r) + 4];
                     let field = match e[0] as u32 {
                         FIELD_QPOS => Field::Qpos,
@@ -450,16 +577,20 @@ impl<R: Runtime> Physics for GpuPhysics<R> {
     }
 
     fn rollout(&mut self, ctrl: &[f64], n: usize) -> Result<&[Instability], PhysicsError> {
+        self.check_fault()?;
         let per_step = self.layout.len(Field::Ctrl);
         if ctrl.len() != n * per_step {
             return Err(PhysicsError::Length { field: "ctrl sequence", expected: n * per_step, got: ctrl.len() });
         }
         let v: Vec<f32> = if ctrl.is_empty() { vec![0.0] } else { ctrl.iter().map(|&x| x as f32).collect() };
         let seq = Buf { handle: self.client.create_from_slice(f32::as_bytes(&v)), len: v.len() };
-        Ok(self.run(n, Some(&seq)))
+        self.run(n, Some(&seq));
+        self.check_fault()?;
+        Ok(&self.warnings)
     }
 
     fn reset(&mut self, worlds: &[usize]) -> Result<(), PhysicsError> {
+        self.check_fault()?;
         self.check_worlds(worlds)?;
         if worlds.is_empty() {
             return Ok(());
@@ -481,6 +612,7 @@ impl<R: Runtime> Physics for GpuPhysics<R> {
     }
 
     fn write(&mut self, field: Field, worlds: &[usize], values: &[f64]) -> Result<(), PhysicsError> {
+        self.check_fault()?;
         if !field.writable() {
             return Err(PhysicsError::ReadOnly { field: field.name() });
         }
@@ -514,6 +646,7 @@ impl<R: Runtime> Physics for GpuPhysics<R> {
     }
 
     fn read(&self, field: Field, out: &mut [f64]) -> Result<(), PhysicsError> {
+        self.check_fault()?;
         let expected = self.layout.len(field);
         if out.len() != expected {
             return Err(PhysicsError::Length { field: field.name(), expected, got: out.len() });
@@ -560,12 +693,15 @@ impl<R: Runtime> Physics for GpuPhysics<R> {
                 return Err(PhysicsError::Length { field: name, expected: n, got });
             }
         }
-        // No model with contacts is accepted (see `unsupported`).
-        ncon.fill(0);
-        dropped.fill(0);
+        self.check_fault()?;
+        let v = self.per_world(layout::D_NCON - layout::D_FIRST, 2);
+        for w in 0..n {
+            ncon[w] = v[2 * w] as usize;
+            dropped[w] = v[2 * w + 1] as usize;
+        }
         Ok(())
     }
 }
 
 #[allow(dead_code)]
-const _: () = assert!(NDATA == 41);
+const _: () = assert!(NDATA == 48);

@@ -178,12 +178,10 @@ fn two_hundred_steps_stay_close_to_the_cpu() {
 }
 
 #[test]
-fn runs_are_bit_identical_whatever_the_launch_size() {
+fn two_runs_are_bit_identical() {
     let models = mixed(2);
     let mut a = gpu(models.clone());
     let mut b = gpu(models.clone());
-    // Several steps per launch (few enough for lavapipe's loop limit).
-    b.set_steps_per_launch(5);
     let seq = controls(&a, 60, 3);
     let s = random_state(&models, 2);
     set_state(&mut a, &s);
@@ -284,12 +282,14 @@ fn models_with_contacts_or_other_integrators_are_refused() {
     assert!(matches!(&err, GpuError::Unsupported { model, .. } if model == "ant_reach_4"), "{err}");
     assert!(err.to_string().contains("ant_reach_4") && err.to_string().contains("contacts"), "{err}");
 
-    let mut nolimits = m.clone();
-    nolimits.opt.disableflags |= disable::CONTACT;
-    if nolimits.jnt_limited.iter().any(|&l| l) {
-        let err = GpuPhysics::from_models(vec![Arc::new(nolimits.clone())]).err().expect("refused");
-        assert!(err.to_string().contains("joint limits"), "{err}");
-    }
+    // Joint limits are on the GPU; the PGS solver is not.
+    let mut limits = m.clone();
+    limits.opt.disableflags |= disable::CONTACT;
+    assert!(limits.jnt_limited.iter().any(|&l| l));
+    assert!(GpuPhysics::from_models(vec![Arc::new(limits.clone())]).is_ok());
+    limits.opt.solver = mxt_scene::scene::Solver::PGS;
+    let err = GpuPhysics::from_models(vec![Arc::new(limits)]).err().expect("refused");
+    assert!(err.to_string().contains("PGS"), "{err}");
 
     let mut rk = m;
     rk.opt.disableflags |= disable::CONSTRAINT;

@@ -206,6 +206,10 @@ pub enum PhysicsError {
     Length { field: &'static str, expected: usize, got: usize },
     #[error("physics batch: {field} is computed by the stages and cannot be written")]
     ReadOnly { field: &'static str },
+    /// The device running the batch failed (a GPU launch cut short, say);
+    /// the batch's state is no longer trusted.
+    #[error("physics batch: the device failed: {0}")]
+    Device(String),
 }
 
 /// Where each world's slice of a flat batch array starts: for every
