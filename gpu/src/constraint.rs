@@ -3,12 +3,12 @@
 //! f32, one thread per world:
 //!
 //! - [`make_constraint`]: friction loss of dofs, joint limits (hinge and
-//!   slide), then the contacts not in the gap (frictionless or pyramidal),
-//!   in MuJoCo's order, with [`project_rows`] (impedance, `diagApprox`, `R`,
+//!   slide), then the contacts not in the gap (frictionless, pyramidal or
+//!   elliptic), in MuJoCo's order, with [`project_rows`] (impedance, `diagApprox`, `R`,
 //!   `D`);
 //! - [`reference_constraint`]: `efc_vel`, `efc_aref`;
 //! - [`solver_init`], [`solver_iterate`], [`solver_finish`]: Newton (dense
-//!   Hessian `M + J' D J`, Cholesky) or CG from the better of the warm start
+//!   Hessian `M + J' D J` plus the cones' blocks, Cholesky) or CG from the better of the warm start
 //!   and `qacc_smooth`, with the CPU's exact line search. The iterations can
 //!   be split over launches (the state of the solve lives in the slab), so a
 //!   device that bounds a launch's loops (lavapipe) still finishes.
@@ -50,17 +50,21 @@ pub const K_DOF_INVWEIGHT0: usize = 13;
 pub const K_BODY_INVWEIGHT0: usize = 14;
 /// `[impratio, tolerance, ls_tolerance, cost scale 1 / (meaninertia max(1, nv))]`.
 pub const K_OPT: usize = 15;
-pub const K_LEN: usize = 16;
+/// 0 pyramidal, 1 elliptic.
+pub const K_CONE: usize = 16;
+pub const K_LEN: usize = 17;
 
 /// Row types and states: MuJoCo's `mjtConstraint` / `mjtConstraintState` codes.
 pub const CNSTR_FRICTION_DOF: f32 = 1.0;
 pub const CNSTR_LIMIT_JOINT: f32 = 3.0;
 pub const CNSTR_CONTACT_FRICTIONLESS: f32 = 5.0;
 pub const CNSTR_CONTACT_PYRAMIDAL: f32 = 6.0;
+pub const CNSTR_CONTACT_ELLIPTIC: f32 = 7.0;
 pub const STATE_SATISFIED: f32 = 0.0;
 pub const STATE_QUADRATIC: f32 = 1.0;
 pub const STATE_LINEAR_NEG: f32 = 2.0;
 pub const STATE_LINEAR_POS: f32 = 3.0;
+pub const STATE_CONE: f32 = 4.0;
 
 /// MuJoCo's `mjMINVAL` (host side).
 const MINVAL_F64: f64 = 1e-15;
@@ -83,9 +87,6 @@ pub fn unsupported(m: &Model) -> Option<String> {
         if m.opt.solver == Solver::PGS {
             return Some("the PGS solver (Newton and CG are on the GPU)".into());
         }
-        if m.opt.cone == Cone::Elliptic && !m.disabled(disable::CONTACT) && m.ncon_max > 0 {
-            return Some("elliptic friction cones (pyramidal cones are on the GPU)".into());
-        }
     }
     None
 }
@@ -97,6 +98,7 @@ pub fn push_block(store: &mut Store, m: &Model) -> i32 {
     k[K_SOLVER] = (m.opt.solver == Solver::CG) as i32;
     k[K_ITERATIONS] = m.opt.iterations as i32;
     k[K_LS_ITERATIONS] = m.opt.ls_iterations as i32;
+    k[K_CONE] = (m.opt.cone == Cone::Elliptic) as i32;
     k[K_JNT_LIMITED] = store.ints(m.jnt_limited.iter().map(|&l| l as i32));
     k[K_BODY_LASTDOF] = store.ints((0..m.nbody).map(|b| m.last_dof_of_body(b)));
     k[K_GEOM_BODYID] = store.ints(m.geom_bodyid.iter().map(|&b| b as i32));
@@ -234,12 +236,15 @@ fn contact_point_jac(mi: &Array<i32>, d: &mut Array<f32>, h: usize, b: usize, bl
     }
 }
 
-/// Rows a contact of dimension `dim` takes (pyramidal cones).
+/// Rows a contact of dimension `dim` takes under the cone.
 #[cube]
-fn contact_rows(dim: usize) -> usize {
+fn contact_rows(dim: usize, elliptic: bool) -> usize {
     let mut n = 1usize;
     if dim > 1 {
         n = 2 * (dim - 1);
+        if elliptic {
+            n = dim;
+        }
     }
     n
 }
@@ -308,6 +313,7 @@ pub fn make_constraint(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: 
             let o_con = dadr(mi, h, b, D_CONTACT);
             let o_jac = dadr(mi, h, b, D_CONS_JAC);
             let a_gbody = kv(mi, blk, K_GEOM_BODYID);
+            let elliptic = mi[blk + K_CONE] != 0;
             let ncon = d[o_ncon] as usize;
             for ci in 0..ncon {
                 let c = o_con + ci * CON_STRIDE;
@@ -316,7 +322,7 @@ pub fn make_constraint(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: 
                     if dim < 1 {
                         dim = 1;
                     }
-                    let rows = contact_rows(dim);
+                    let rows = contact_rows(dim, elliptic);
                     if nefc + rows > cap {
                         overflow += rows;
                     } else {
@@ -332,6 +338,21 @@ pub fn make_constraint(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: 
                                 d[o_j + nefc * nv + col] = contact_jac(d, o_jac, nv, o_frame, 0, col);
                             }
                             nefc += 1;
+                        } else if elliptic {
+                            // The normal row (with the distance), then one per frictional direction.
+                            for k in 0..dim {
+                                let mut pk = 0.0f32;
+                                let mut mk = 0.0f32;
+                                if k == 0 {
+                                    pk = pos;
+                                    mk = margin;
+                                }
+                                start_row(d, o_j, o_e, nv, nefc, CNSTR_CONTACT_ELLIPTIC, ci, pk, mk, 0.0);
+                                for col in 0..nv {
+                                    d[o_j + nefc * nv + col] = contact_jac(d, o_jac, nv, o_frame, k, col);
+                                }
+                                nefc += 1;
+                            }
                         } else {
                             // Pyramid edges: normal +- friction times each tangential direction.
                             for k in 1..dim {
@@ -434,7 +455,10 @@ fn set_row(d: &mut Array<f32>, e: usize, k: f32, bd: f32, imp: f32, impp: f32, d
 
 /// `mj_makeImpedance` with `mj_diagApprox`: per row `KBIP`, `diagApprox`,
 /// `R`, `D = 1 / R`. Pyramidal contacts share one `R`, from the first edge,
-/// scaled by `2 mu^2 / impratio`.
+/// scaled by `2 mu^2 / impratio`. Elliptic contacts take the normal row's
+/// impedance for every row; the first frictional `R` is the normal's over
+/// `impratio`, the others keep `R mu^2` equal; `E_MU` is the regularized
+/// cone's friction.
 #[cube]
 pub fn project_rows(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: usize) {
     let blk = hv(mi, h, H_CON);
@@ -448,12 +472,14 @@ pub fn project_rows(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usi
     let a_jdofadr = hv(mi, h, H_JNT_DOFADR);
     let f_inv_dof = kv(mi, blk, K_DOF_INVWEIGHT0);
     let f_inv_body = kv(mi, blk, K_BODY_INVWEIGHT0);
-    for i in 0..nefc {
+    let mut i = 0usize;
+    while i < nefc {
         let e = o_e + i * EFC_STRIDE;
         let kind = d[e + E_TYPE];
         let id = d[e + E_ID] as usize;
         let pos = d[e + E_POS];
         let margin = d[e + E_MARGIN];
+        let mut rows = 1usize;
         if kind == CNSTR_FRICTION_DOF {
             let o_ref = kv(mi, blk, K_DOF_SOLREF) + 2 * id;
             let o_imp = kv(mi, blk, K_DOF_SOLIMP) + 5 * id;
@@ -472,16 +498,60 @@ pub fn project_rows(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usi
             let b1 = mi[a_gbody + d[c + CON_GEOM1] as usize] as usize;
             let b2 = mi[a_gbody + d[c + CON_GEOM2] as usize] as usize;
             let tran = mf[f_inv_body + 2 * b1] + mf[f_inv_body + 2 * b2];
-            let mut diag = tran;
-            if kind == CNSTR_CONTACT_PYRAMIDAL {
-                let f = d[c + CON_FRICTION];
-                diag = (tran + f * f * tran) * 2.0 * f * f / impratio;
-            }
             let (imp, impp) = impedance(d, c + CON_SOLIMP, pos, margin);
             let (k, bd) = stiffness_damping(mi, h, dt, d, c + CON_SOLREF, d, c + CON_SOLIMP);
-            set_row(d, e, k, bd, imp, impp, diag, true);
+            if kind == CNSTR_CONTACT_ELLIPTIC {
+                let mut dim = d[c + CON_DIM] as usize;
+                if dim < 1 {
+                    dim = 1;
+                }
+                rows = dim;
+                set_row(d, e, k, bd, imp, impp, tran, true);
+                let rot = mf[f_inv_body + 2 * b1 + 1] + mf[f_inv_body + 2 * b2 + 1];
+                // Frictional rows: no stiffness, the friction solref when it is set.
+                let mut o_fr = c + CON_SOLREFFRICTION;
+                if d[c + CON_SOLREFFRICTION] == 0.0 && d[c + CON_SOLREFFRICTION + 1] == 0.0 {
+                    o_fr = c + CON_SOLREF;
+                }
+                let (kf, bf) = stiffness_damping(mi, h, dt, d, o_fr, d, c + CON_SOLIMP);
+                let f0 = d[c + CON_FRICTION];
+                let r1 = fmax(d[e + E_R] / impratio, MINVAL_F32);
+                for j in 1..dim {
+                    let er = e + j * EFC_STRIDE;
+                    let mut diag = tran;
+                    if j >= 3 {
+                        diag = rot;
+                    }
+                    set_row(d, er, kf, bf, imp, impp, diag, false);
+                    let fk = d[c + CON_FRICTION + j - 1];
+                    let mut rj = r1;
+                    if j > 1 {
+                        rj = fmax(r1 * f0 * f0 / (fk * fk), MINVAL_F32);
+                    }
+                    d[er + E_R] = rj;
+                    d[er + E_DIAGAPPROX] = rj * imp / (1.0 - imp);
+                }
+                let mut mu = f0;
+                if dim > 1 {
+                    mu = f0 * f32::sqrt(d[e + EFC_STRIDE + E_R] / d[e + E_R]);
+                }
+                for j in 0..dim {
+                    d[e + j * EFC_STRIDE + E_MU] = mu;
+                }
+            } else {
+                let mut diag = tran;
+                if kind == CNSTR_CONTACT_PYRAMIDAL {
+                    let f = d[c + CON_FRICTION];
+                    diag = (tran + f * f * tran) * 2.0 * f * f / impratio;
+                }
+                set_row(d, e, k, bd, imp, impp, diag, true);
+            }
         }
-        d[e + E_D] = 1.0 / d[e + E_R];
+        for j in 0..rows {
+            let er = e + j * EFC_STRIDE;
+            d[er + E_D] = 1.0 / d[er + E_R];
+        }
+        i += rows;
     }
 }
 
@@ -536,17 +606,83 @@ fn mul_m(mi: &Array<i32>, d: &mut Array<f32>, h: usize, o_qm: usize, o_x: usize,
     }
 }
 
-/// Forces, states and the constraint cost of the rows at their `E_JAR`
-/// (MuJoCo's constraint update, frictionless/pyramidal/limit/friction rows).
+/// The cone's `U = (mu x0, friction_j x_j)` of the `dim` values at
+/// `d[o_x..]` into `d[o_u..]`; returns its normal part `N` and tangent norm `T`.
 #[cube]
-fn update_rows(d: &mut Array<f32>, o_e: usize, nefc: usize) -> f32 {
+#[allow(clippy::too_many_arguments)]
+fn cone_u(d: &mut Array<f32>, o_x: usize, o_u: usize, dim: usize, mu: f32, c: usize) -> (f32, f32) {
+    d[o_u] = d[o_x] * mu;
+    let mut t2 = 0.0f32;
+    for j in 1..dim {
+        let u = d[o_x + j] * d[c + CON_FRICTION + j - 1];
+        d[o_u + j] = u;
+        t2 += u * u;
+    }
+    (d[o_u], f32::sqrt(t2))
+}
+
+/// Which part of the elliptic cone `(N, T)` lies in: 0 top (no force),
+/// 1 bottom (every row quadratic), 2 middle (the cone's own cost).
+#[cube]
+fn cone_zone(mu: f32, n: f32, t: f32) -> u32 {
+    let mut z: u32 = 2;
+    if n >= mu * t || (t <= 0.0 && n >= 0.0) {
+        z = 0;
+    } else if mu * n + t <= 0.0 || (t <= 0.0 && n < 0.0) {
+        z = 1;
+    }
+    z
+}
+
+/// Forces, states and the constraint cost of the rows at their `E_JAR`
+/// (MuJoCo's constraint update; an elliptic contact's rows together).
+#[cube]
+fn update_rows(d: &mut Array<f32>, s: Solve) -> f32 {
     let mut cost = 0.0f32;
-    for i in 0..nefc {
-        let e = o_e + i * EFC_STRIDE;
+    let mut i = 0usize;
+    while i < s.nefc {
+        let e = s.o_e + i * EFC_STRIDE;
         let dd = d[e + E_D];
         let r = d[e + E_R];
         let x = d[e + E_JAR];
-        if d[e + E_TYPE] == CNSTR_FRICTION_DOF {
+        let kind = d[e + E_TYPE];
+        let mut rows = 1usize;
+        if kind == CNSTR_CONTACT_ELLIPTIC {
+            let c = s.o_con + (d[e + E_ID] as usize) * CON_STRIDE;
+            let dim = d[c + CON_DIM] as usize;
+            rows = dim;
+            let mu = d[e + E_MU];
+            for j in 0..dim {
+                d[s.o_cs + 6 + j] = d[e + j * EFC_STRIDE + E_JAR];
+            }
+            let (n, t) = cone_u(d, s.o_cs + 6, s.o_cs, dim, mu, c);
+            let zone = cone_zone(mu, n, t);
+            if zone == 0 {
+                for j in 0..dim {
+                    d[e + j * EFC_STRIDE + E_FORCE] = 0.0;
+                    d[e + j * EFC_STRIDE + E_STATE] = STATE_SATISFIED;
+                }
+            } else if zone == 1 {
+                for j in 0..dim {
+                    let ej = e + j * EFC_STRIDE;
+                    let xj = d[ej + E_JAR];
+                    d[ej + E_FORCE] = -d[ej + E_D] * xj;
+                    d[ej + E_STATE] = STATE_QUADRATIC;
+                    cost += 0.5 * d[ej + E_D] * xj * xj;
+                }
+            } else {
+                let dm = dd / (mu * mu * (1.0 + mu * mu));
+                let nmt = n - mu * t;
+                d[e + E_FORCE] = -dm * nmt * mu;
+                for j in 1..dim {
+                    d[e + j * EFC_STRIDE + E_FORCE] = dm * nmt * mu * d[s.o_cs + j] / t * d[c + CON_FRICTION + j - 1];
+                }
+                for j in 0..dim {
+                    d[e + j * EFC_STRIDE + E_STATE] = STATE_CONE;
+                }
+                cost += 0.5 * dm * nmt * nmt;
+            }
+        } else if kind == CNSTR_FRICTION_DOF {
             let f = d[e + E_FRICTIONLOSS];
             if x <= -r * f {
                 d[e + E_FORCE] = f;
@@ -569,6 +705,7 @@ fn update_rows(d: &mut Array<f32>, o_e: usize, nefc: usize) -> f32 {
             d[e + E_FORCE] = 0.0;
             d[e + E_STATE] = STATE_SATISFIED;
         }
+        i += rows;
     }
     cost
 }
@@ -596,6 +733,10 @@ pub struct Solve {
     o_sm: usize,
     o_as: usize,
     o_s: usize,
+    /// The contacts, the cone scratch, a 6 x nv scratch.
+    o_con: usize,
+    o_cs: usize,
+    o_w: usize,
 }
 
 #[cube]
@@ -612,6 +753,9 @@ fn solve_offsets(mi: &Array<i32>, d: &Array<f32>, h: usize, b: usize) -> Solve {
         o_sm: dadr(mi, h, b, D_QFRC_SMOOTH),
         o_as: dadr(mi, h, b, D_QACC_SMOOTH),
         o_s: dadr(mi, h, b, D_SOLVER),
+        o_con: dadr(mi, h, b, D_CONTACT),
+        o_cs: dadr(mi, h, b, D_SOLVER) + (S_H + hv(mi, h, H_NV)) * hv(mi, h, H_NV),
+        o_w: dadr(mi, h, b, D_CONS_JAC),
     }
 }
 
@@ -624,7 +768,7 @@ fn point(mi: &Array<i32>, d: &mut Array<f32>, h: usize, s: Solve) -> f32 {
         let e = s.o_e + i * EFC_STRIDE;
         d[e + E_JAR] = row_dot(d, s.o_j, s.nv, i, s.o_qacc) - d[e + E_AREF];
     }
-    gauss(d, s.nv, s.o_qacc, o_ma, s.o_sm, s.o_as) + update_rows(d, s.o_e, s.nefc)
+    gauss(d, s.nv, s.o_qacc, o_ma, s.o_sm, s.o_as) + update_rows(d, s)
 }
 
 /// `qfrc = J' force`, `grad = M qacc - qfrc_smooth - qfrc`.
@@ -645,6 +789,50 @@ fn gradient(d: &mut Array<f32>, s: Solve) {
     }
     for k in 0..nv {
         d[s.o_s + S_GRAD * nv + k] = d[s.o_s + S_MA * nv + k] - d[s.o_sm + k] - d[o_qfrc + k];
+    }
+}
+
+/// The `dim x dim` Hessian (stride 6, at the cone scratch + 12) of a
+/// middle-zone cone's cost in its rows' `jar`, the contact at `d[c..]`.
+#[cube]
+fn cone_hessian(d: &mut Array<f32>, s: Solve, i: usize, dim: usize, c: usize) {
+    let e = s.o_e + i * EFC_STRIDE;
+    let mu = d[e + E_MU];
+    for j in 0..dim {
+        d[s.o_cs + 6 + j] = d[e + j * EFC_STRIDE + E_JAR];
+    }
+    let (n, t) = cone_u(d, s.o_cs + 6, s.o_cs, dim, mu, c);
+    let dm = d[e + E_D] / (mu * mu * (1.0 + mu * mu));
+    let o_hc = s.o_cs + 12;
+    d[o_hc] = dm;
+    for j in 1..dim {
+        let v = -dm * mu * d[s.o_cs + j] / t;
+        d[o_hc + j] = v;
+        d[o_hc + 6 * j] = v;
+    }
+    for a in 1..dim {
+        for bb in 1..dim {
+            let ua = d[s.o_cs + a] / t;
+            let ub = d[s.o_cs + bb] / t;
+            let mut ident = 0.0f32;
+            if a == bb {
+                ident = 1.0;
+            }
+            d[o_hc + 6 * a + bb] = dm * (mu * mu * ident - mu * n / t * (ident - ua * ub));
+        }
+    }
+    for a in 0..dim {
+        let mut sa = mu;
+        if a > 0 {
+            sa = d[c + CON_FRICTION + a - 1];
+        }
+        for bb in 0..dim {
+            let mut sb = mu;
+            if bb > 0 {
+                sb = d[c + CON_FRICTION + bb - 1];
+            }
+            d[o_hc + 6 * a + bb] *= sa * sb;
+        }
     }
 }
 
@@ -685,6 +873,43 @@ fn hessian(mi: &Array<i32>, d: &mut Array<f32>, h: usize, s: Solve) {
                 }
             }
         }
+    }
+    // Elliptic cones in their middle zone: J_c' H_c J_c (lower triangle).
+    let mut i = 0usize;
+    while i < s.nefc {
+        let e = s.o_e + i * EFC_STRIDE;
+        let mut rows = 1usize;
+        if d[e + E_TYPE] == CNSTR_CONTACT_ELLIPTIC {
+            let c = s.o_con + (d[e + E_ID] as usize) * CON_STRIDE;
+            let dim = d[c + CON_DIM] as usize;
+            rows = dim;
+            if d[e + E_STATE] == STATE_CONE {
+                cone_hessian(d, s, i, dim, c);
+                let o_hc = s.o_cs + 12;
+                // W = H_c J_c (dim x nv), then H += J_c' W.
+                for a in 0..dim {
+                    for q in 0..nv {
+                        let mut w = 0.0f32;
+                        for bb in 0..dim {
+                            w += d[o_hc + 6 * a + bb] * d[s.o_j + (i + bb) * nv + q];
+                        }
+                        d[s.o_w + a * nv + q] = w;
+                    }
+                }
+                for a in 0..dim {
+                    let o_row = s.o_j + (i + a) * nv;
+                    for p in 0..nv {
+                        let va = d[o_row + p];
+                        if va != 0.0 {
+                            for q in 0..p + 1 {
+                                d[o_h + p * nv + q] += va * d[s.o_w + a * nv + q];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        i += rows;
     }
     // Lower Cholesky, pivots clamped to MINVAL (round-off only: H is positive definite).
     for j in 0..nv {
@@ -738,16 +963,57 @@ fn precondition(mi: &Array<i32>, d: &mut Array<f32>, h: usize, b: usize, s: Solv
 
 /// Constraint cost and its first two derivatives along `jar + alpha jv`.
 #[cube]
-fn ls_rows(d: &Array<f32>, o_e: usize, nefc: usize, alpha: f32) -> (f32, f32, f32) {
+fn ls_rows(d: &mut Array<f32>, s: Solve, alpha: f32) -> (f32, f32, f32) {
     let mut c = 0.0f32;
     let mut g1 = 0.0f32;
     let mut g2 = 0.0f32;
-    for i in 0..nefc {
-        let e = o_e + i * EFC_STRIDE;
+    let mut i = 0usize;
+    while i < s.nefc {
+        let e = s.o_e + i * EFC_STRIDE;
         let dd = d[e + E_D];
         let v = d[e + E_JV];
         let x = d[e + E_JAR] + alpha * v;
-        if d[e + E_TYPE] == CNSTR_FRICTION_DOF {
+        let kind = d[e + E_TYPE];
+        let mut rows = 1usize;
+        if kind == CNSTR_CONTACT_ELLIPTIC {
+            let con = s.o_con + (d[e + E_ID] as usize) * CON_STRIDE;
+            let dim = d[con + CON_DIM] as usize;
+            rows = dim;
+            let mu = d[e + E_MU];
+            for j in 0..dim {
+                let ej = e + j * EFC_STRIDE;
+                d[s.o_cs + 6 + j] = d[ej + E_JAR] + alpha * d[ej + E_JV];
+            }
+            let (n, t) = cone_u(d, s.o_cs + 6, s.o_cs, dim, mu, con);
+            let zone = cone_zone(mu, n, t);
+            if zone == 1 {
+                for j in 0..dim {
+                    let ej = e + j * EFC_STRIDE;
+                    let xj = d[s.o_cs + 6 + j];
+                    let vj = d[ej + E_JV];
+                    c += 0.5 * d[ej + E_D] * xj * xj;
+                    g1 += d[ej + E_D] * xj * vj;
+                    g2 += d[ej + E_D] * vj * vj;
+                }
+            } else if zone == 2 {
+                let dm = dd / (mu * mu * (1.0 + mu * mu));
+                let nv = mu * v;
+                let mut uv = 0.0f32;
+                let mut vv = 0.0f32;
+                for j in 1..dim {
+                    let vt = d[con + CON_FRICTION + j - 1] * d[e + j * EFC_STRIDE + E_JV];
+                    uv += d[s.o_cs + j] * vt;
+                    vv += vt * vt;
+                }
+                let t1 = uv / t;
+                let t2 = fmax(vv - t1 * t1, 0.0) / t;
+                let nmt = n - mu * t;
+                let sl = nv - mu * t1;
+                c += 0.5 * dm * nmt * nmt;
+                g1 += dm * nmt * sl;
+                g2 += dm * (sl * sl - nmt * mu * t2);
+            }
+        } else if kind == CNSTR_FRICTION_DOF {
             let f = d[e + E_FRICTIONLOSS];
             let r = d[e + E_R];
             if x <= -r * f {
@@ -766,6 +1032,7 @@ fn ls_rows(d: &Array<f32>, o_e: usize, nefc: usize, alpha: f32) -> (f32, f32, f3
             g1 += dd * x * v;
             g2 += dd * v * v;
         }
+        i += rows;
     }
     (c, g1, g2)
 }
@@ -782,8 +1049,8 @@ pub struct LsPoint {
 assign_fields!(LsPointExpand, alpha, cost, d1, d2);
 
 #[cube]
-fn ls_eval(d: &Array<f32>, s: Solve, c1: f32, c2: f32, alpha: f32) -> LsPoint {
-    let (c, g1, g2) = ls_rows(d, s.o_e, s.nefc, alpha);
+fn ls_eval(d: &mut Array<f32>, s: Solve, c1: f32, c2: f32, alpha: f32) -> LsPoint {
+    let (c, g1, g2) = ls_rows(d, s, alpha);
     LsPoint { alpha, cost: alpha * c1 + 0.5 * alpha * alpha * c2 + c, d1: c1 + alpha * c2 + g1, d2: c2 + g2 }
 }
 
@@ -984,7 +1251,7 @@ pub fn solver_iterate(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: u
                     d[e + E_STATE_PREV] = d[e + E_STATE];
                 }
                 let old = d[s.o_n + N_COST];
-                let cost = gauss(d, nv, s.o_qacc, o_ma, s.o_sm, s.o_as) + update_rows(d, s.o_e, s.nefc);
+                let cost = gauss(d, nv, s.o_qacc, o_ma, s.o_sm, s.o_as) + update_rows(d, s);
                 d[s.o_n + N_COST] = cost;
                 if !newton {
                     for c in 0..nv {
@@ -996,10 +1263,14 @@ pub fn solver_iterate(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: u
                 iter += 1;
                 d[s.o_n + N_NITER] = iter as f32;
                 let mut nchange: u32 = 0;
+                let mut cones = false;
                 for i in 0..s.nefc {
                     let e = s.o_e + i * EFC_STRIDE;
                     if d[e + E_STATE] != d[e + E_STATE_PREV] {
                         nchange += 1;
+                    }
+                    if d[e + E_STATE] == STATE_CONE {
+                        cones = true;
                     }
                 }
                 let improvement = scale * (old - cost);
@@ -1011,8 +1282,8 @@ pub fn solver_iterate(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: u
                 if improvement < tol || gradnorm < tol || iter >= iterations {
                     d[s.o_n + N_DONE] = 1.0;
                 } else if newton {
-                    // The Hessian depends on the rows' states.
-                    if nchange > 0 {
+                    // The Hessian depends on the rows' states, and on the iterate for cones.
+                    if nchange > 0 || cones {
                         hessian(mi, d, h, s);
                     }
                     precondition(mi, d, h, b, s, true);

@@ -213,7 +213,9 @@ pub const E_STATE: usize = 15;
 pub const E_JAR: usize = 16;
 pub const E_JV: usize = 17;
 pub const E_STATE_PREV: usize = 18;
-pub const EFC_STRIDE: usize = 19;
+/// Elliptic contact rows: the friction of the regularized cone (`contact.mu`).
+pub const E_MU: usize = 19;
+pub const EFC_STRIDE: usize = 20;
 
 // ---- the `nefc` array ----
 pub const N_NEFC: usize = 0;
@@ -236,8 +238,11 @@ pub const S_SEARCH: usize = 4;
 pub const S_QFRC: usize = 5;
 pub const S_GRAD_PREV: usize = 6;
 pub const S_MGRAD_PREV: usize = 7;
-/// The dense Hessian (and its Cholesky factor) follows the vectors.
+/// The dense Hessian (and its Cholesky factor) follows the vectors, then
+/// [`CONE_SCRATCH`] numbers for one elliptic cone (its `U`, the line
+/// search's point, its 6 x 6 Hessian).
 pub const S_H: usize = 8;
+pub const CONE_SCRATCH: usize = 48;
 
 // ---- one contact record (`mjContact`) in a slab's `contact` array ----
 pub const CON_DIST: usize = 0;
@@ -309,7 +314,7 @@ pub fn data_fields(m: &Model) -> [(&'static str, usize); NDATA] {
         ("nefc", NEFC_LEN),
         ("qacc_warmstart", nv),
         ("qfrc_constraint", nv),
-        ("solver", S_H * nv + nv * nv),
+        ("solver", S_H * nv + nv * nv + CONE_SCRATCH),
         ("cons_jac", 6 * nv),
     ]
 }
