@@ -63,24 +63,24 @@ assign_fields!(Q4Expand, w, x, y, z);
 assign_fields!(V6Expand, a0, a1, a2, l0, l1, l2);
 
 #[cube]
-fn v3(x: f32, y: f32, z: f32) -> V3 {
+pub(crate) fn v3(x: f32, y: f32, z: f32) -> V3 {
     V3 { x, y, z }
 }
 
 #[cube]
-fn ld3(a: &Array<f32>, i: usize) -> V3 {
+pub(crate) fn ld3(a: &Array<f32>, i: usize) -> V3 {
     V3 { x: a[i], y: a[i + 1], z: a[i + 2] }
 }
 
 #[cube]
-fn st3(a: &mut Array<f32>, i: usize, v: V3) {
+pub(crate) fn st3(a: &mut Array<f32>, i: usize, v: V3) {
     a[i] = v.x;
     a[i + 1] = v.y;
     a[i + 2] = v.z;
 }
 
 #[cube]
-fn ld4(a: &Array<f32>, i: usize) -> Q4 {
+pub(crate) fn ld4(a: &Array<f32>, i: usize) -> Q4 {
     Q4 { w: a[i], x: a[i + 1], y: a[i + 2], z: a[i + 3] }
 }
 
@@ -113,22 +113,22 @@ fn zero6() -> V6 {
 }
 
 #[cube]
-fn add3(a: V3, b: V3) -> V3 {
+pub(crate) fn add3(a: V3, b: V3) -> V3 {
     V3 { x: a.x + b.x, y: a.y + b.y, z: a.z + b.z }
 }
 
 #[cube]
-fn sub3(a: V3, b: V3) -> V3 {
+pub(crate) fn sub3(a: V3, b: V3) -> V3 {
     V3 { x: a.x - b.x, y: a.y - b.y, z: a.z - b.z }
 }
 
 #[cube]
-fn scale3(a: V3, s: f32) -> V3 {
+pub(crate) fn scale3(a: V3, s: f32) -> V3 {
     V3 { x: a.x * s, y: a.y * s, z: a.z * s }
 }
 
 #[cube]
-fn cross3(a: V3, b: V3) -> V3 {
+pub(crate) fn cross3(a: V3, b: V3) -> V3 {
     V3 { x: a.y * b.z - a.z * b.y, y: a.z * b.x - a.x * b.z, z: a.x * b.y - a.y * b.x }
 }
 
@@ -156,7 +156,7 @@ fn dot6(a: V6, b: V6) -> f32 {
 
 /// `mat * v` for the row-major 3x3 matrix at `a[i..i + 9]` (`mju_mulMatVec3`).
 #[cube]
-fn mat_vec(a: &Array<f32>, i: usize, v: V3) -> V3 {
+pub(crate) fn mat_vec(a: &Array<f32>, i: usize, v: V3) -> V3 {
     V3 {
         x: a[i] * v.x + a[i + 1] * v.y + a[i + 2] * v.z,
         y: a[i + 3] * v.x + a[i + 4] * v.y + a[i + 5] * v.z,
@@ -176,7 +176,7 @@ fn is_identity(q: Q4) -> bool {
 
 /// `mju_mulQuat`.
 #[cube]
-fn mul_quat(a: Q4, b: Q4) -> Q4 {
+pub(crate) fn mul_quat(a: Q4, b: Q4) -> Q4 {
     Q4 {
         w: a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
         x: a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
@@ -214,7 +214,7 @@ fn rot_vec_quat(v: V3, q: Q4) -> V3 {
 
 /// `mju_quat2Mat` into `a[i..i + 9]` (with its identity shortcut).
 #[cube]
-fn quat2mat(a: &mut Array<f32>, i: usize, q: Q4) {
+pub(crate) fn quat2mat(a: &mut Array<f32>, i: usize, q: Q4) {
     if is_identity(q) {
         a[i] = 1.0;
         a[i + 1] = 0.0;
@@ -261,7 +261,7 @@ fn axis_angle2quat(axis: V3, angle: f32) -> Q4 {
 }
 
 #[cube]
-fn norm3(v: V3) -> f32 {
+pub(crate) fn norm3(v: V3) -> f32 {
     f32::sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
 }
 
@@ -345,13 +345,13 @@ fn cross_force(v: V6, f: V6) -> V6 {
 
 /// Header entry `k` of the model whose header starts at `h`.
 #[cube]
-fn hv(mi: &Array<i32>, h: usize, k: usize) -> usize {
+pub(crate) fn hv(mi: &Array<i32>, h: usize, k: usize) -> usize {
     mi[h + k] as usize
 }
 
 /// Where `Data` array `k` of the world whose slab starts at `b` begins in `d`.
 #[cube]
-fn dadr(mi: &Array<i32>, h: usize, b: usize, k: usize) -> usize {
+pub(crate) fn dadr(mi: &Array<i32>, h: usize, b: usize, k: usize) -> usize {
     b + mi[h + k] as usize
 }
 

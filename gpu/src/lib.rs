@@ -51,16 +51,18 @@ pub enum GpuError {
 }
 
 /// What of `m` the GPU backend cannot simulate, if anything (the first
-/// reason found). Milestone 1 needs models without constraint rows: every
-/// contact, joint limit and friction loss disabled or absent (e.g.
-/// `m.opt.disableflags |= disable::CONSTRAINT`), the Euler integrator, and
-/// actuators with joint transmissions and no dynamics.
+/// reason found). Contacts are accepted when every candidate pair of
+/// `m.collision` (list mode) is of a type the device collides
+/// (`collide::pair_type`); joint limits and friction loss must be disabled
+/// or absent; the Euler integrator; actuators with joint transmissions and
+/// no dynamics.
 pub fn unsupported(m: &Model) -> Option<String> {
     if !m.disabled(disable::CONSTRAINT) {
-        let contacts =
-            !m.disabled(disable::CONTACT) && m.ngeom > 1 && m.geom_contype.iter().zip(&m.geom_conaffinity).any(|(&t, &a)| t != 0 || a != 0);
-        if contacts || m.npair > 0 && !m.disabled(disable::CONTACT) {
-            return Some("contacts (collision is not on the GPU yet; disable contacts or constraints)".into());
+        // Contacts: every candidate pair needs a device collider.
+        if collide::contacts_enabled(m) {
+            if let Some(why) = collide::unsupported_pairs(m) {
+                return Some(why);
+            }
         }
         if !m.disabled(disable::LIMIT) {
             if let Some(j) = m.jnt_limited.iter().position(|&l| l) {
@@ -72,9 +74,6 @@ pub fn unsupported(m: &Model) -> Option<String> {
                 return Some(format!("friction loss (dof {i})"));
             }
         }
-    }
-    if m.has_constraints() {
-        return Some("constraint rows".into());
     }
     if m.opt.integrator != Integrator::Euler {
         return Some(format!("the {:?} integrator (only Euler is on the GPU yet)", m.opt.integrator));
@@ -289,6 +288,26 @@ impl<R: Runtime> GpuPhysics<R> {
     pub fn forward(&mut self) {
         let n = self.models.len();
         kernel::forward_kernel::launch::<R>(
+            &self.client,
+            self.cubes(n),
+            CubeDim::new_1d(CUBE),
+            self.mi.arg(),
+            self.mf.arg(),
+            self.wt.arg(),
+            self.d.arg(),
+            n as u32,
+        );
+    }
+
+    /// Runs `kinematics`, the geom frames and the collision pass
+    /// (`fwd_collision`) on every world's current state: after it,
+    /// [`GpuPhysics::read_data`] gives `geom_xpos`, `geom_xmat`, `ncon`
+    /// (`[ncon, dropped]` per world) and `contact` (`ncon_max` records of
+    /// `layout::CON_STRIDE` numbers per world, the first `ncon` filled), and
+    /// [`Physics::contacts`] the counts.
+    pub fn collision(&mut self) {
+        let n = self.models.len();
+        collide::collision_kernel::launch::<R>(
             &self.client,
             self.cubes(n),
             CubeDim::new_1d(CUBE),
@@ -560,9 +579,13 @@ impl<R: Runtime> Physics for GpuPhysics<R> {
                 return Err(PhysicsError::Length { field: name, expected: n, got });
             }
         }
-        // No model with contacts is accepted (see `unsupported`).
-        ncon.fill(0);
-        dropped.fill(0);
+        // The counts the last collision pass left in each world's slab.
+        let all = self.download(&self.d);
+        for w in 0..n {
+            let at = self.base[w] + self.slots[self.world_slot[w]].data_offsets[layout::D_NCON - layout::D_FIRST];
+            ncon[w] = all[at] as usize;
+            dropped[w] = all[at + 1] as usize;
+        }
         Ok(())
     }
 }
