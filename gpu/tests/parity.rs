@@ -282,7 +282,8 @@ fn models_with_contacts_or_other_integrators_are_refused() {
     let m = Model::from_scene(&scene).expect("model");
     let err = GpuPhysics::from_models(vec![env("worm_touch_4"), Arc::new(m.clone())]).err().expect("refused");
     assert!(matches!(&err, GpuError::Unsupported { model, .. } if model == "ant_reach_4"), "{err}");
-    assert!(err.to_string().contains("ant_reach_4") && err.to_string().contains("contacts"), "{err}");
+    // Its contacts are on the GPU (tests/collision.rs), its joint limits not yet.
+    assert!(err.to_string().contains("ant_reach_4") && err.to_string().contains("joint limits"), "{err}");
 
     let mut nolimits = m.clone();
     nolimits.opt.disableflags |= disable::CONTACT;
