@@ -58,10 +58,11 @@ pub enum GpuError {
 /// reason found): see `docs/gpu.md` ("What is refused").
 pub fn unsupported(m: &Model) -> Option<String> {
     if !m.disabled(disable::CONSTRAINT) {
-        let contacts =
-            !m.disabled(disable::CONTACT) && m.ngeom > 1 && m.geom_contype.iter().zip(&m.geom_conaffinity).any(|(&t, &a)| t != 0 || a != 0);
-        if contacts || m.npair > 0 && !m.disabled(disable::CONTACT) {
-            return Some("contacts (collision is not on the GPU yet; disable contacts or constraints)".into());
+        // Contacts: every candidate pair needs a device collider.
+        if collide::contacts_enabled(m) {
+            if let Some(why) = collide::unsupported_pairs(m) {
+                return Some(why);
+            }
         }
     }
     if let Some(what) = constraint::unsupported(m) {
@@ -366,6 +367,26 @@ impl<R: Runtime> GpuPhysics<R> {
                 cost: c[layout::N_COST] as f64,
             })
             .collect())
+    }
+
+    /// Runs `kinematics`, the geom frames and the collision pass
+    /// (`fwd_collision`) on every world's current state: after it,
+    /// [`GpuPhysics::read_data`] gives `geom_xpos`, `geom_xmat`, `ncon`
+    /// (`[ncon, dropped]` per world) and `contact` (`ncon_max` records of
+    /// `layout::CON_STRIDE` numbers per world, the first `ncon` filled), and
+    /// [`Physics::contacts`] the counts.
+    pub fn collision(&mut self) {
+        let n = self.models.len();
+        collide::collision_kernel::launch::<R>(
+            &self.client,
+            self.cubes(n),
+            CubeDim::new_1d(CUBE),
+            self.mi.arg(),
+            self.mf.arg(),
+            self.wt.arg(),
+            self.d.arg(),
+            n as u32,
+        );
     }
 
     /// Any device `Data` array of every world by its MuJoCo name (`qM`,

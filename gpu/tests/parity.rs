@@ -275,12 +275,11 @@ fn bad_states_are_reported_and_reset() {
 }
 
 #[test]
-fn models_with_contacts_or_other_integrators_are_refused() {
+fn pgs_and_other_integrators_are_refused() {
     let scene = compile_env("ant_reach_4").expect("compile");
     let m = Model::from_scene(&scene).expect("model");
-    let err = GpuPhysics::from_models(vec![env("worm_touch_4"), Arc::new(m.clone())]).err().expect("refused");
-    assert!(matches!(&err, GpuError::Unsupported { model, .. } if model == "ant_reach_4"), "{err}");
-    assert!(err.to_string().contains("ant_reach_4") && err.to_string().contains("contacts"), "{err}");
+    // The whole catalogue model, contacts and limits, is on the GPU.
+    assert!(GpuPhysics::from_models(vec![env("worm_touch_4"), Arc::new(m.clone())]).is_ok());
 
     // Joint limits are on the GPU; the PGS solver is not.
     let mut limits = m.clone();
