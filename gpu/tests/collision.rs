@@ -372,7 +372,12 @@ fn contacts_match_the_cpu() {
     let t = std::time::Instant::now();
     g.collision();
     g.read_data("ncon").expect("ncon");
-    println!("{} worlds: first collision call {:.1} s, the next {:.1} ms", models.len(), first.as_secs_f64(), 1e3 * t.elapsed().as_secs_f64());
+    println!(
+        "{} worlds: first collision call {:.1} s, the next {:.1} ms",
+        models.len(),
+        first.as_secs_f64(),
+        1e3 * t.elapsed().as_secs_f64()
+    );
 
     // Geom frames first (the stage the narrow phase reads).
     let (gx, gm) = (g.read_data("geom_xpos").unwrap(), g.read_data("geom_xmat").unwrap());
