@@ -2,8 +2,8 @@
 //! for stage with `mxt-sim`'s `constraint.rs` and `solver/newton.rs`, in
 //! f32, one thread per world:
 //!
-//! - [`make_constraint`]: friction loss of dofs, joint limits (hinge and
-//!   slide), then the contacts not in the gap (frictionless, pyramidal or
+//! - [`make_constraint`]: friction loss of dofs, joint limits (hinge,
+//!   slide, ball), then the contacts not in the gap (frictionless, pyramidal or
 //!   elliptic), in MuJoCo's order, with [`project_rows`] (impedance, `diagApprox`, `R`,
 //!   `D`);
 //! - [`reference_constraint`]: `efc_vel`, `efc_aref`;
@@ -19,11 +19,11 @@
 //! it in `mi`) holds the constants, at offsets `K_*` relative to it.
 
 use cubecl::prelude::*;
-use mxt_scene::scene::{Cone, JointType, Solver};
+use mxt_scene::scene::{Cone, Solver};
 use mxt_sim::model::disable;
 use mxt_sim::Model;
 
-use crate::kernel::{assign_fields, dadr, disabled, hv, solve_ld};
+use crate::kernel::{assign_fields, dadr, disabled, hv, identity_q, ld4, norm3, normalized3, solve_ld, sub_quat};
 use crate::layout::*;
 
 // ---- the model's constraint block ------------------------------------------
@@ -77,11 +77,6 @@ const MAXIMP: f32 = 0.9999;
 pub fn unsupported(m: &Model) -> Option<String> {
     if m.disabled(disable::CONSTRAINT) {
         return None;
-    }
-    if !m.disabled(disable::LIMIT) {
-        if let Some(j) = (0..m.njnt).find(|&j| m.jnt_limited[j] && m.jnt_type[j] == JointType::Ball) {
-            return Some(format!("a limited ball joint ('{}')", m.names_jnt[j]));
-        }
     }
     if m.has_constraints() {
         if m.opt.solver == Solver::PGS {
@@ -303,6 +298,26 @@ pub fn make_constraint(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: 
                             } else {
                                 overflow += 1;
                             }
+                        }
+                    }
+                }
+                if mi[a_lim + j] != 0 && t == JNT_BALL {
+                    // The rotation angle against the larger range bound, along the rotation axis.
+                    let rv = sub_quat(ld4(d, o_qpos + mi[a_qadr + j] as usize), identity_q());
+                    let angle = norm3(rv);
+                    let axis = normalized3(rv, angle);
+                    let margin = mf[f_margin + j];
+                    let dist = fmax(mf[f_range + 2 * j], mf[f_range + 2 * j + 1]) - angle;
+                    if dist < margin {
+                        if nefc < cap {
+                            let da = mi[a_dadr + j] as usize;
+                            start_row(d, o_j, o_e, nv, nefc, CNSTR_LIMIT_JOINT, j, dist, margin, 0.0);
+                            d[o_j + nefc * nv + da] = -axis.x;
+                            d[o_j + nefc * nv + da + 1] = -axis.y;
+                            d[o_j + nefc * nv + da + 2] = -axis.z;
+                            nefc += 1;
+                        } else {
+                            overflow += 1;
                         }
                     }
                 }

@@ -166,7 +166,7 @@ pub(crate) fn mat_vec(a: &Array<f32>, i: usize, v: V3) -> V3 {
 }
 
 #[cube]
-fn identity_q() -> Q4 {
+pub(crate) fn identity_q() -> Q4 {
     Q4 { w: 1.0, x: 0.0, y: 0.0, z: 0.0 }
 }
 
@@ -268,7 +268,7 @@ pub(crate) fn norm3(v: V3) -> f32 {
 
 /// `mju_normalize3` given the norm `n` of `v`: the x axis below `MINVAL`.
 #[cube]
-fn normalized3(v: V3, n: f32) -> V3 {
+pub(crate) fn normalized3(v: V3, n: f32) -> V3 {
     let mut r = v3(1.0, 0.0, 0.0);
     if n >= MINVAL_F32 {
         let inv = 1.0 / n;
@@ -279,7 +279,7 @@ fn normalized3(v: V3, n: f32) -> V3 {
 
 /// `mju_subQuat(qa, qb)` = `mju_quat2Vel(qb^-1 qa, 1)`.
 #[cube]
-fn sub_quat(qa: Q4, qb: Q4) -> V3 {
+pub(crate) fn sub_quat(qa: Q4, qb: Q4) -> V3 {
     let q = mul_quat(Q4 { w: qb.w, x: -qb.x, y: -qb.y, z: -qb.z }, qa);
     let axis = v3(q.x, q.y, q.z);
     let sin_a_2 = norm3(axis);

@@ -249,11 +249,24 @@ fn every_stage_matches_the_cpu_on_a_mixed_batch() {
         let eq = rel(qg, &d.qacc, 1e-6);
         let cost_cpu = mxt_sim::solver::constraint_cost(m, d, &d.qacc);
         let cost_gpu = mxt_sim::solver::constraint_cost(m, d, qg);
-        let ratio = if d.efc.nefc == 0 { 1.0 } else { 1.0 + (cost_gpu - cost_cpu) / cost_cpu.abs().max(1e-9) };
+        // Judged relative to |cost|, with a floor at 1e-6 of the problem's
+        // size (the cost of the unconstrained qacc_smooth, or its kinetic
+        // scale 0.5 a' M a when that is zero), so that optima of nearly zero
+        // cost are not judged on f32 rounding.
+        let mut ma = vec![0.0; m.nv];
+        mxt_sim::mul_m(m, d, &d.qacc_smooth, &mut ma);
+        let gauss0: f64 = 0.5 * ma.iter().zip(&d.qacc_smooth).map(|(a, b)| a * b).sum::<f64>();
+        let size = mxt_sim::solver::constraint_cost(m, d, &d.qacc_smooth).abs().max(gauss0);
+        let ratio = if d.efc.nefc == 0 { 1.0 } else { 1.0 + (cost_gpu - cost_cpu) / cost_cpu.abs().max(1e-6 * size).max(1e-12) };
         worst.see("qacc", eq, &name_of(w));
         worst.see("cost ratio", ratio, &name_of(w));
         if eq >= 2e-2 || ratio > 1.025 {
-            failures.push(format!("{}: qacc {eq:.2e}, cost ratio {ratio:.4}", name_of(w)));
+            failures.push(format!(
+                "{}: qacc {eq:.2e}, cost ratio {ratio:.4} (gpu {cost_gpu:.3e}, cpu {cost_cpu:.3e}, size {size:.3e}), iterations gpu {} cpu {}",
+                name_of(w),
+                counts[w].niter,
+                d.solver_niter
+            ));
         }
     }
     for (what, (v, model)) in &worst.0 {
@@ -294,7 +307,7 @@ fn root_height_over_twenty_seconds_matches_the_cpu() {
     } else {
         &["ant_reach_4", "claw_touch_4", "worm_touch_4"]
     };
-    let per = if full() { 64 } else { 8 };
+    let per = if full() { 256 } else { 32 };
     for name in envs {
         let scene = compile_env(name).unwrap_or_else(|e| panic!("{name}: {e}"));
         let m = Arc::new(Model::from_scene(&scene).expect("model"));
@@ -303,7 +316,12 @@ fn root_height_over_twenty_seconds_matches_the_cpu() {
         let mut c = CpuPhysics::new(m.clone(), per).expect("cpu");
         let (gm, gs) = height_stats(&mut g, steps, 11);
         let (cm, cs) = height_stats(&mut c, steps, 11);
-        eprintln!("{name}: root height gpu {gm:.4} +- {gs:.4}, cpu {cm:.4} +- {cs:.4} ({per} worlds, {steps} steps)");
+        // The CPU against itself under other controls: the statistics' own noise.
+        let mut c2 = CpuPhysics::new(m.clone(), per).expect("cpu");
+        let (cm2, cs2) = height_stats(&mut c2, steps, 12);
+        eprintln!(
+            "{name}: root height gpu {gm:.4} +- {gs:.4}, cpu {cm:.4} +- {cs:.4}, cpu under other controls {cm2:.4} +- {cs2:.4} ({per} worlds, {steps} steps)"
+        );
         assert!((gm - cm).abs() <= 0.02 * cm.abs(), "{name}: mean root height {gm} vs {cm}");
         assert!((gs - cs).abs() <= 0.02 * cs.abs().max(0.02 * cm.abs()), "{name}: root height spread {gs} vs {cs}");
     }
