@@ -153,13 +153,82 @@ impl GpuPhysics<WgpuRuntime> {
 /// The default wgpu device's client, or why there is none (CubeCL panics
 /// when wgpu finds no adapter; the panic is turned into [`GpuError::NoDevice`]).
 pub fn wgpu_client() -> Result<ComputeClient<WgpuRuntime>, GpuError> {
+    use_kernel_cache();
+    client_or_no_device(|| WgpuRuntime::client(&cubecl::wgpu::WgpuDevice::default()))
+}
+
+/// CUDA device 0's client, or why there is none (no driver, no device: the
+/// runtime loads them when the client is made, and panics without them).
+#[cfg(feature = "cuda")]
+pub fn cuda_client() -> Result<ComputeClient<cubecl::cuda::CudaRuntime>, GpuError> {
+    use_kernel_cache();
+    client_or_no_device(|| cubecl::cuda::CudaRuntime::client(&Default::default()))
+}
+
+/// Where compiled kernels are kept between processes: `$MXT_KERNEL_CACHE`
+/// (`off` for no cache), else `$XDG_CACHE_HOME/mxt/kernels`, else
+/// `~/.cache/mxt/kernels`; then a directory per build of the kernels
+/// (`build.rs` hashes the sources they are compiled from, since CubeCL keys
+/// its entries by a kernel's name and launch settings, not its code).
+/// CubeCL writes `vulkan/0.10.0/spirv/` (SPIR-V of the wgpu runtime) and
+/// `cuda/0.10.0/ptx/` (PTX) under it. Deleting the directory is always safe.
+pub fn kernel_cache_dir() -> Option<std::path::PathBuf> {
+    use std::path::PathBuf;
+    let root = match std::env::var_os("MXT_KERNEL_CACHE") {
+        Some(v) if v == "off" || v.is_empty() => return None,
+        Some(v) => PathBuf::from(v),
+        None => std::env::var_os("XDG_CACHE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .or_else(|| std::env::var_os("HOME").filter(|v| !v.is_empty()).map(|h| PathBuf::from(h).join(".cache")))?
+            .join("mxt")
+            .join("kernels"),
+    };
+    Some(root.join(env!("MXT_GPU_SOURCE_HASH")))
+}
+
+/// Turns CubeCL's on-disk compilation cache on at [`kernel_cache_dir`],
+/// once per process, before the first client: the first launch of a kernel
+/// then loads its compiled form instead of compiling it (on lavapipe, the
+/// step kernel's first launch goes from about half a minute to half a
+/// second; the driver's own cache, Mesa's or NVIDIA's, then recognises the
+/// identical SPIR-V). Left alone when CubeCL is configured already (a
+/// `cubecl.toml` naming a cache, or a client made earlier in the process),
+/// and skipped when the directory cannot be written, since CubeCL panics on
+/// a cache it cannot open.
+fn use_kernel_cache() {
+    use cubecl::config::{cache::CacheConfig, CubeClRuntimeConfig, RuntimeConfig};
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let Some(dir) = kernel_cache_dir() else { return };
+        let writable = std::fs::create_dir_all(&dir).is_ok() && {
+            let probe = dir.join(format!(".probe-{}", std::process::id()));
+            let ok = std::fs::write(&probe, b"").is_ok();
+            let _ = std::fs::remove_file(&probe);
+            ok
+        };
+        let mut state = CubeClRuntimeConfig::storage().lock();
+        if state.is_some() || !writable {
+            return;
+        }
+        let mut config = CubeClRuntimeConfig::from_current_dir().override_from_env();
+        if config.compilation.cache.is_none() {
+            config.compilation.cache = Some(CacheConfig::File(dir));
+        }
+        *state = Some(Arc::new(config));
+    });
+}
+
+/// `make()`, with its panic (how CubeCL's runtimes say there is no device)
+/// turned into [`GpuError::NoDevice`].
+fn client_or_no_device<R: Runtime>(make: impl FnOnce() -> ComputeClient<R> + std::panic::UnwindSafe) -> Result<ComputeClient<R>, GpuError> {
     // The hook swap is serialised, so that concurrent callers restore the
     // hook they found (a test harness's, say).
     static HOOK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _guard = HOOK.lock().unwrap_or_else(|e| e.into_inner());
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
-    let r = std::panic::catch_unwind(|| WgpuRuntime::client(&cubecl::wgpu::WgpuDevice::default()));
+    let r = std::panic::catch_unwind(make);
     std::panic::set_hook(hook);
     r.map_err(|e| {
         let msg = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
@@ -169,10 +238,10 @@ pub fn wgpu_client() -> Result<ComputeClient<WgpuRuntime>, GpuError> {
 
 #[cfg(feature = "cuda")]
 impl GpuPhysics<cubecl::cuda::CudaRuntime> {
-    /// A batch of one world per model on CUDA device 0.
+    /// A batch of one world per model on CUDA device 0; an error when there
+    /// is no CUDA device or a model is not supported.
     pub fn from_models_cuda(models: Vec<Arc<Model>>) -> Result<Self, GpuError> {
-        let client = cubecl::cuda::CudaRuntime::client(&Default::default());
-        GpuPhysics::with_client(client, models)
+        GpuPhysics::with_client(cuda_client()?, models)
     }
 }
 
@@ -413,6 +482,16 @@ impl<R: Runtime> GpuPhysics<R> {
             Some(&world) => Err(PhysicsError::NoWorld { world, nworld: self.models.len() }),
             None => Ok(()),
         }
+    }
+
+    /// Device bytes per world, averaged over the batch: the worlds' data
+    /// slabs and the model store, plus the per-world tables (world table,
+    /// gather tables, step counts, and the instability records as the
+    /// largest step call so far sized them).
+    pub fn bytes_per_world(&self) -> usize {
+        let tables = self.wt.len + self.gather.iter().map(|g| g.len).sum::<usize>() + self.cnt.len + self.rec.len;
+        let words = self.d.len + self.mi.len + self.mf.len + tables;
+        (4 * words).div_ceil(self.models.len())
     }
 }
 
