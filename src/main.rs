@@ -27,13 +27,13 @@ enum Command {
     Import(cmd::import::Args),
     /// Import MetaMorph unimal MJCF files: write each agent's MJCF and MTG schema.
     ImportUnimal(cmd::import_unimal::Args),
-    /// Run the forward dynamics on one state and print or write MuJoCo-named fields.
+    /// Run the forward dynamics on one state (CPU or GPU) and print or write MuJoCo-named fields.
     Forward(cmd::forward::Args),
-    /// Step a model under seeded random controls.
+    /// Step one or many worlds of a model under seeded random controls (CPU or GPU).
     Step(cmd::step::Args),
     /// Compare every pipeline stage with the MuJoCo oracle and print a table.
     Parity(cmd::parity::Args),
-    /// Benchmarks against MuJoCo measured in the same run (`bench compile`, `bench step`).
+    /// Benchmarks against peers measured in the same run (`bench compile`, `bench step`, `bench gpu`, ...).
     Bench(cmd::bench::Args),
     /// The same policy weights forward and backward on ndarray (CPU) and wgpu (GPU); `gpu` feature.
     PolicyParity(cmd::policy_parity::Args),

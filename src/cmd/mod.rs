@@ -14,6 +14,7 @@ pub mod pipeline;
 pub mod policy_bench;
 pub mod policy_parity;
 pub mod rollout;
+pub mod sim;
 pub mod step;
 pub mod train_bc;
 pub mod train_expert;
