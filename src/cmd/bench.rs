@@ -6,9 +6,12 @@
 //!
 //! `mxt bench step`: steps per second of mxt, MuJoCo and Rapier on the same
 //! scenes (module `step`).
+//!
+//! `mxt bench gpu`: world-steps per second of the GPU backend against the CPU
+//! backend, MuJoCo Warp and MJX (module `gpu`).
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -16,7 +19,9 @@ use anyhow::{bail, Context};
 use mxt_compiler::atomic::write_atomic;
 use mxt_compiler::catalogue::{Catalogue, Morphology};
 use mxt_compiler::{compose, mjcf, mtg, urdf};
+use serde_json::Value;
 
+mod gpu;
 #[cfg(feature = "rapier")]
 mod rapier;
 mod step;
@@ -40,6 +45,8 @@ pub enum What {
     Policy(crate::cmd::policy_bench::Args),
     /// Control steps/s of a VecEnv of mixed environments (`mxt_env`; module bench_envs).
     Envs(crate::cmd::bench_envs::EnvsArgs),
+    /// World-steps/s of the GPU backend per environment and mixed division batch, against the CPU backend (and MuJoCo Warp, MJX).
+    Gpu(Box<gpu::GpuArgs>),
 }
 
 #[derive(clap::Args)]
@@ -61,6 +68,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         What::Step(a) => step::run_step(a),
         What::Policy(a) => crate::cmd::policy_bench::run(a),
         What::Envs(a) => crate::cmd::bench_envs::run(a),
+        What::Gpu(a) => gpu::run(*a),
     }
 }
 
@@ -83,6 +91,51 @@ fn python_path(given: Option<PathBuf>) -> anyhow::Result<PathBuf> {
     // Absolute (the oracle runs in the temp directory) but not canonical: a
     // venv's python is a symlink that must keep its venv path.
     Ok(std::path::absolute(&p)?)
+}
+
+/// Runs `script` under `python` (`python -c`, in the temp directory) with
+/// `request` as JSON on stdin and returns what it prints, one JSON object;
+/// an `error` member of it is an error. `what` names the script in errors.
+fn python_json(python: &Path, script: &str, request: &Value, what: &str) -> anyhow::Result<Value> {
+    let mut child = Command::new(python)
+        .arg("-c")
+        .arg(script)
+        .current_dir(std::env::temp_dir())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("starting {}", python.display()))?;
+    {
+        let mut stdin = child.stdin.take().context("python stdin")?;
+        stdin.write_all(request.to_string().as_bytes()).with_context(|| format!("sending the request of the {what} to python"))?;
+    }
+    let out = child.wait_with_output().context("waiting for python")?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: Value = serde_json::from_str(text.trim()).with_context(|| format!("{what} output is not JSON: {text}"))?;
+    if let Some(e) = v.get("error").and_then(|e| e.as_str()) {
+        bail!("{what}: {e}");
+    }
+    if !out.status.success() {
+        bail!("{what} exited with {}", out.status);
+    }
+    Ok(v)
+}
+
+/// Steps per second for a table column (`-` when unknown).
+fn fmt_sps(x: Option<f64>) -> String {
+    match x {
+        Some(x) if x.is_finite() => format!("{x:>12.0}"),
+        _ => format!("{:>12}", "-"),
+    }
+}
+
+/// The ratio `a / b` for a table column (`-` when either is unknown).
+fn fmt_ratio(a: Option<f64>, b: Option<f64>) -> String {
+    match (a, b) {
+        (Some(a), Some(b)) if b > 0.0 => format!("{:>8.2}", a / b),
+        _ => format!("{:>8}", "-"),
+    }
 }
 
 fn ms(d: Duration) -> String {
@@ -164,30 +217,9 @@ fn run_compile(args: CompileArgs) -> anyhow::Result<()> {
 }
 
 /// MuJoCo's version and its timed rounds over `xmls`.
-fn mujoco_rounds(python: &PathBuf, xmls: &[String], repeat: usize) -> anyhow::Result<(String, Vec<Duration>)> {
-    let mut child = Command::new(python)
-        .arg("-c")
-        .arg(BENCH_PY)
-        .current_dir(std::env::temp_dir())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .with_context(|| format!("starting {}", python.display()))?;
-    let request = serde_json::json!({"xmls": xmls, "repeat": repeat}).to_string();
-    {
-        let mut stdin = child.stdin.take().context("python stdin")?;
-        stdin.write_all(request.as_bytes()).context("sending the models to python")?;
-    }
-    let out = child.wait_with_output().context("waiting for python")?;
-    let text = String::from_utf8_lossy(&out.stdout);
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("MuJoCo benchmark output is not JSON: {text}"))?;
-    if let Some(e) = v.get("error").and_then(|e| e.as_str()) {
-        bail!("MuJoCo benchmark: {e}");
-    }
-    if !out.status.success() {
-        bail!("MuJoCo benchmark exited with {}", out.status);
-    }
+fn mujoco_rounds(python: &Path, xmls: &[String], repeat: usize) -> anyhow::Result<(String, Vec<Duration>)> {
+    let request = serde_json::json!({"xmls": xmls, "repeat": repeat});
+    let v = python_json(python, BENCH_PY, &request, "MuJoCo benchmark")?;
     let version = v["mujoco"].as_str().unwrap_or("?").to_string();
     let rounds: Vec<Duration> = v["rounds"]
         .as_array()

@@ -6,12 +6,12 @@
 //! The figures are the best of `--rounds` rounds; the table gives the ratios
 //! mxt / peer of steps per second (above 1: mxt is faster).
 
-use std::io::Write;
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+
+use super::{fmt_ratio, fmt_sps};
 use mxt_compiler::scene::Scene;
 use mxt_compiler::{compose, mjcf};
 use std::sync::Arc;
@@ -185,33 +185,11 @@ fn measure_rapier(_m: &Model, _ctrl: &[f64], _sz: &Sizes) -> anyhow::Result<Valu
     bail!("mxt was built without the `rapier` feature")
 }
 
-fn measure_mujoco(python: &PathBuf, xml: &str, ctrl: &[f64], nu: usize, sz: &Sizes, threads: &[usize]) -> anyhow::Result<Value> {
+fn measure_mujoco(python: &Path, xml: &str, ctrl: &[f64], nu: usize, sz: &Sizes, threads: &[usize]) -> anyhow::Result<Value> {
     let rows: Vec<&[f64]> = if nu == 0 { vec![&[]; sz.steps] } else { ctrl.chunks(nu).collect() };
     let request =
         json!({"xml": xml, "ctrl": rows, "rounds": sz.rounds, "batch": sz.batch, "batch_ctrl_offset": CTRL_OFFSET, "threads": threads});
-    let mut child = Command::new(python)
-        .arg("-c")
-        .arg(BENCH_PY)
-        .current_dir(std::env::temp_dir())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .with_context(|| format!("starting {}", python.display()))?;
-    {
-        let mut stdin = child.stdin.take().context("python stdin")?;
-        stdin.write_all(request.to_string().as_bytes()).context("sending the scene to python")?;
-    }
-    let out = child.wait_with_output().context("waiting for python")?;
-    let text = String::from_utf8_lossy(&out.stdout);
-    let v: Value = serde_json::from_str(text.trim()).with_context(|| format!("MuJoCo benchmark output is not JSON: {text}"))?;
-    if let Some(e) = v.get("error").and_then(|e| e.as_str()) {
-        bail!("MuJoCo benchmark: {e}");
-    }
-    if !out.status.success() {
-        bail!("MuJoCo benchmark exited with {}", out.status);
-    }
-    Ok(v)
+    super::python_json(python, BENCH_PY, &request, "MuJoCo benchmark")
 }
 
 fn num(v: &Value, path: &[&str]) -> Option<f64> {
@@ -223,13 +201,13 @@ fn num(v: &Value, path: &[&str]) -> Option<f64> {
 }
 
 /// One catalogue environment's figures.
-fn bench_env(name: &str, python: &PathBuf, sz: &Sizes, threads: &[usize], seed: u64) -> anyhow::Result<Value> {
+fn bench_env(name: &str, python: &Path, sz: &Sizes, threads: &[usize], seed: u64) -> anyhow::Result<Value> {
     let scene = compose::compile_env(name).with_context(|| format!("compiling {name}"))?;
     bench_scene(name, &scene, python, sz, threads, seed)
 }
 
 /// One scene's figures, under the label `name`.
-fn bench_scene(name: &str, scene: &Scene, python: &PathBuf, sz: &Sizes, threads: &[usize], seed: u64) -> anyhow::Result<Value> {
+fn bench_scene(name: &str, scene: &Scene, python: &Path, sz: &Sizes, threads: &[usize], seed: u64) -> anyhow::Result<Value> {
     let xml = mjcf::write_mjcf(scene);
     let m = Model::from_scene(scene).with_context(|| format!("building the mxt model of {name}"))?;
     let ctrl = controls(m.nu, sz.steps, seed);
@@ -264,20 +242,6 @@ fn bench_scene(name: &str, scene: &Scene, python: &PathBuf, sz: &Sizes, threads:
         "mujoco": mujoco,
         "rapier": rapier,
     }))
-}
-
-fn fmt_sps(x: Option<f64>) -> String {
-    match x {
-        Some(x) if x.is_finite() => format!("{x:>12.0}"),
-        _ => format!("{:>12}", "-"),
-    }
-}
-
-fn fmt_ratio(a: Option<f64>, b: Option<f64>) -> String {
-    match (a, b) {
-        (Some(a), Some(b)) if b > 0.0 => format!("{:>8.2}", a / b),
-        _ => format!("{:>8}", "-"),
-    }
 }
 
 /// The table of one scene.
