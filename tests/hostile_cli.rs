@@ -175,6 +175,9 @@ fn model_commands_survive_hostile_models() {
         survives(&case, &["import-unimal", p, "--out", out]);
         survives(&case, &["forward", p]);
         survives(&case, &["step", p, "--steps", "3"]);
+        // The GPU simulator: refusals and device errors are errors too.
+        survives(&case, &["forward", p, "--sim", "gpu"]);
+        survives(&case, &["step", p, "--steps", "3", "--sim", "gpu", "--worlds", "3"]);
     }
     // The good model itself works, so the cases above fail for their own reason.
     let good = write(&dir, "good.xml", GOOD);
@@ -188,6 +191,25 @@ fn model_commands_survive_hostile_models() {
     // dense nv x nv Hessian, so one step runs.
     let (code, err) = survives("10,000 free boxes", &["step", models(&dir)[2].1.to_str().expect("utf-8"), "--steps", "1"]);
     assert_eq!(code, 0, "10,000 free boxes must step:\n{err}");
+    // Bad batch sizes and simulator flags: errors that say which flag.
+    let bad: [(&str, &[&str], &str); 8] = [
+        ("zero worlds", &["--worlds", "0"], "--worlds must be at least 1"),
+        ("absurd worlds", &["--worlds", "100000000000"], "--worlds 100000000000"),
+        ("worlds beyond memory", &["--worlds", "60000000"], "of host memory"),
+        ("negative worlds", &["--worlds", "-3"], "'-3'"),
+        ("unknown simulator", &["--sim", "tpu"], "--sim"),
+        ("runtime without gpu", &["--gpu-runtime", "wgpu"], "--gpu-runtime applies to --sim gpu"),
+        ("gpu refuses contacts", &["--sim", "gpu"], "gpu physics: model 'good' uses contacts"),
+        ("gpu worlds zero", &["--sim", "gpu", "--worlds", "0"], "--worlds must be at least 1"),
+    ];
+    for (case, flags, says) in bad {
+        let mut args = vec!["step", g, "--steps", "1"];
+        args.extend_from_slice(flags);
+        let (code, err) = survives(case, &args);
+        assert!(code == 1 && err.contains(says), "{case}: mxt {args:?} should fail saying {says:?}:\n{err}");
+    }
+    let (code, err) = survives("forward unknown field", &["forward", g, "--fields", "qpos,nope"]);
+    assert!(code == 1 && err.contains("unknown field 'nope'"), "{err}");
 }
 
 #[test]
@@ -247,6 +269,18 @@ fn training_and_data_commands_survive_corrupt_files() {
         ("pipeline noise preset", vec!["pipeline", "--preset", n, "--out", o]),
         ("pipeline unknown preset", vec!["pipeline", "--preset", "nope"]),
         ("bad number", vec!["step", "model.xml", "--steps", "many"]),
+        ("gpu bench unknown env", vec!["bench", "gpu", "--envs", "nope_reach_3", "--worlds", "8"]),
+        ("gpu bench no envs", vec!["bench", "gpu", "--worlds", "8"]),
+        ("gpu bench unknown division", vec!["bench", "gpu", "--division", "nope"]),
+        ("gpu bench zero worlds", vec!["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "0"]),
+        ("gpu bench bad worlds", vec!["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "8,,x"]),
+        ("gpu bench zero steps", vec!["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "8", "--steps", "0"]),
+        (
+            "gpu bench absurd worlds",
+            vec!["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "100000000000", "--if-refused", "disable-constraints"],
+        ),
+        ("gpu bench missing python", vec!["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "8", "--peer-python", "no-such-python"]),
+        ("gpu bench bad runtime", vec!["bench", "gpu", "--envs", "ant_reach_4", "--gpu-runtime", "metal"]),
         ("unknown flag", vec!["eval", "--frobnicate"]),
         ("unknown command", vec!["frobnicate"]),
     ];

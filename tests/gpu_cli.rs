@@ -1,0 +1,214 @@
+//! `--sim gpu` of `mxt forward` and `mxt step`, `--worlds`, and `mxt bench gpu`
+//! as a user runs them, on the machine's compute device (Mesa's lavapipe
+//! without a GPU: `apt-get install mesa-vulkan-drivers`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use mxt_compiler::{compose, mjcf};
+use serde_json::Value;
+
+fn mxt() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_mxt"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("mxt-gpu-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir.join(name)
+}
+
+/// ant_reach_4 with `<flag constraint="disable"/>`: constraint-free, so the
+/// GPU backend takes it.
+fn smooth_ant() -> PathBuf {
+    let path = tmp("ant_smooth.xml");
+    if !path.exists() {
+        let mut scene = compose::compile_env("ant_reach_4").expect("compile");
+        scene.option.flags.constraint = false;
+        std::fs::write(&path, mjcf::write_mjcf(&scene)).expect("write model");
+    }
+    path
+}
+
+fn ok(run: Output, what: &str) -> Output {
+    assert!(run.status.success(), "{what} failed:\n{}\n{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
+    run
+}
+
+fn step(model: &Path, sim: &str, worlds: &str, steps: &str, out: &Path) -> Vec<u8> {
+    let run = mxt()
+        .arg("step")
+        .arg(model)
+        .args(["--sim", sim, "--worlds", worlds, "--steps", steps, "--seed", "5", "--out"])
+        .arg(out)
+        .output()
+        .expect("mxt runs");
+    ok(run, &format!("mxt step --sim {sim}"));
+    std::fs::read(out).expect("trajectory written")
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    match v {
+        Value::Array(a) => a.iter().flat_map(floats).collect(),
+        Value::Number(n) => vec![n.as_f64().expect("f64")],
+        other => panic!("not numbers: {other}"),
+    }
+}
+
+/// max |a - b| / max |b| (b the CPU's, f64).
+fn max_rel(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let num = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    num / b.iter().map(|y| y.abs()).fold(1e-12, f64::max)
+}
+
+#[test]
+fn gpu_step_files_of_equal_seeds_are_byte_identical() {
+    let model = smooth_ant();
+    let a = step(&model, "gpu", "64", "20", &tmp("gpu_a.json"));
+    let b = step(&model, "gpu", "64", "20", &tmp("gpu_b.json"));
+    assert!(a == b, "two runs of mxt step --sim gpu --worlds 64 with one seed wrote different files");
+    let v: Value = serde_json::from_slice(&a).expect("JSON");
+    assert_eq!(v["worlds"], 64);
+    assert_eq!(v["sim"], "gpu");
+    assert_eq!(v["qpos"].as_array().expect("states").len(), 21);
+    assert!(v.get("wall_time").is_none() && v.get("steps_per_s").is_none(), "no timings in the file");
+}
+
+#[test]
+fn cpu_and_gpu_trajectories_are_close() {
+    let model = smooth_ant();
+    let cpu: Value = serde_json::from_slice(&step(&model, "cpu", "4", "50", &tmp("cpu4.json"))).expect("JSON");
+    let gpu: Value = serde_json::from_slice(&step(&model, "gpu", "4", "50", &tmp("gpu4.json"))).expect("JSON");
+    // World 0 draws the same controls on both (f32 on the device).
+    assert!(max_rel(&floats(&gpu["ctrl"]), &floats(&cpu["ctrl"])) < 1e-6, "controls differ");
+    assert!(max_rel(&floats(&gpu["time"]), &floats(&cpu["time"])) < 1e-6, "time differs");
+    // The bounds of gpu/tests/parity.rs over 200 steps (measured: ~1e-6).
+    let eq = max_rel(&floats(&gpu["qpos"]), &floats(&cpu["qpos"]));
+    let ev = max_rel(&floats(&gpu["qvel"]), &floats(&cpu["qvel"]));
+    assert!(eq < 5e-5 && ev < 1e-4, "50 steps: qpos relative error {eq:.3e}, qvel {ev:.3e}");
+    // More worlds do not change world 0 (its own control stream).
+    let one: Value = serde_json::from_slice(&step(&model, "cpu", "1", "50", &tmp("cpu1.json"))).expect("JSON");
+    assert_eq!(one["qpos"], cpu["qpos"]);
+}
+
+#[test]
+fn gpu_forward_writes_the_cpu_fields() {
+    let model = smooth_ant();
+    let state = tmp("ant_state.json");
+    let qvel: Vec<f64> = (0..14).map(|i| 0.3 * ((i as f64) * 1.7).sin()).collect();
+    let ctrl: Vec<f64> = (0..8).map(|i| 0.4 - 0.1 * i as f64).collect();
+    std::fs::write(&state, serde_json::json!({"qvel": qvel, "ctrl": ctrl}).to_string()).expect("state");
+    let forward = |sim: &str| -> Value {
+        let out = tmp(&format!("forward_{sim}.json"));
+        let run = mxt().arg("forward").arg(&model).arg("--state").arg(&state).args(["--sim", sim, "--out"]).arg(&out).output();
+        ok(run.expect("mxt runs"), &format!("mxt forward --sim {sim}"));
+        serde_json::from_str(&std::fs::read_to_string(&out).expect("written")).expect("JSON")
+    };
+    let (cpu, gpu) = (forward("cpu"), forward("gpu"));
+    let keys = |v: &Value| v.as_object().expect("object").keys().cloned().collect::<Vec<_>>();
+    assert_eq!(keys(&gpu), keys(&cpu), "same fields");
+    for field in ["qpos", "qvel", "ctrl", "xpos", "xquat", "qM", "qfrc_bias", "qfrc_passive", "qfrc_actuator", "qacc_smooth", "qacc"] {
+        let e = max_rel(&floats(&gpu[field]), &floats(&cpu[field]));
+        assert!(e < 5e-4, "{field}: relative error {e:.3e}");
+    }
+    assert_eq!(gpu["qM_sparse"]["dof_Madr"], cpu["qM_sparse"]["dof_Madr"]);
+    assert_eq!(gpu["contacts"], serde_json::json!([]));
+    assert_eq!(gpu["nefc"], 0);
+
+    // --fields keeps only those (and the model's name and sizes).
+    let run = mxt().arg("forward").arg(&model).args(["--sim", "gpu", "--fields", "qacc,qpos"]).output().expect("mxt runs");
+    let v: Value = serde_json::from_slice(&ok(run, "mxt forward --fields").stdout).expect("JSON");
+    let mut got = keys(&v);
+    got.sort();
+    assert_eq!(got, ["model", "nq", "nu", "nv", "qacc", "qpos"]);
+}
+
+#[test]
+fn gpu_refusals_and_missing_devices_are_errors() {
+    // The compiled ant has contacts: the GPU backend's refusal, as an error.
+    let mut scene = compose::compile_env("ant_reach_4").expect("compile");
+    let contacts = tmp("ant_contacts.xml");
+    std::fs::write(&contacts, mjcf::write_mjcf(&scene)).expect("write");
+    let run = mxt().arg("step").arg(&contacts).args(["--steps", "1", "--sim", "gpu"]).output().expect("mxt runs");
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    assert!(err.contains("error: gpu physics: model 'ant_reach_4' uses contacts"), "{err}");
+
+    // No Vulkan driver at all: GpuError::NoDevice's message and its hint.
+    scene.option.flags.constraint = false;
+    let run = mxt()
+        .arg("step")
+        .arg(smooth_ant())
+        .args(["--steps", "1", "--sim", "gpu"])
+        .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+        .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+        .output()
+        .expect("mxt runs");
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    assert!(err.contains("no compute device") && err.contains("mesa-vulkan-drivers"), "{err}");
+    assert!(!err.contains("panicked") && !err.contains("internal error"), "{err}");
+}
+
+#[test]
+fn bench_gpu_prints_rows_refusals_and_peer_failures() {
+    // As compiled, the ant has contacts: its row prints the refusal.
+    let run = mxt().args(["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "8", "--steps", "2"]).output().expect("mxt runs");
+    let out = String::from_utf8_lossy(&ok(run, "mxt bench gpu").stdout).to_string();
+    assert!(out.contains("settings: as compiled") && out.contains("refused: gpu physics: model 'ant_reach_4' uses contacts"), "{out}");
+
+    // With constraints disabled on request, they run and say so; the
+    // division's mixed batch is a row of its own.
+    let run = mxt()
+        .args(["bench", "gpu", "--envs", "claw_reach_4", "--division", "code_ant_reach_zs_5_train", "--worlds", "8,12"])
+        .args(["--steps", "3", "--if-refused", "disable-constraints"])
+        .output()
+        .expect("mxt runs");
+    let out = String::from_utf8_lossy(&ok(run, "mxt bench gpu --division").stdout).to_string();
+    assert!(out.contains("code_ant_reach_zs_5_train: mixed batch of 4 environments"), "{out}");
+    assert!(out.contains("settings (every environment): constraints disabled"), "{out}");
+    // 6 rows (claw, the division's 4 ants, the mixed batch) of 2 sizes, each with rows/world "n/a".
+    let lines: Vec<&str> = out.lines().filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()) && l.contains(" + ")).collect();
+    assert_eq!(lines.len(), 12, "{out}");
+    assert!(lines.iter().all(|l| l.contains(" n/a ")), "{out}");
+
+    // The peers: MJX (JAX on the CPU in the oracle venv) measures, MuJoCo
+    // Warp (not installed there) is an error in the rows, not the end of the run.
+    let python = mxt_oracle::client::oracle_python();
+    let run = mxt()
+        .args(["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "4,8", "--steps", "2"])
+        .args(["--if-refused", "disable-constraints", "--json", "--peer-python"])
+        .arg(&python)
+        .output()
+        .expect("mxt runs");
+    let v: Value = serde_json::from_slice(&ok(run, "mxt bench gpu --json").stdout).expect("JSON");
+    let rows = v["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 1);
+    for r in rows {
+        let settings = r["envs"][0]["settings"].as_str().expect("settings");
+        assert!(settings.starts_with("constraints disabled"), "{settings}");
+        let runs = r["runs"].as_array().expect("runs");
+        assert_eq!(runs.iter().map(|m| m["worlds"].as_u64().unwrap()).collect::<Vec<_>>(), [4, 8]);
+        for m in runs {
+            for key in ["zero_sps", "random_sps", "build_s", "first_step_s"] {
+                let x = m[key].as_f64().unwrap_or(f64::NAN);
+                assert!(x.is_finite() && x > 0.0, "{key} = {x}");
+            }
+            assert!(m["cpu"]["random_sps"].as_f64().unwrap() > 0.0);
+            assert!(m["device_bytes_per_world"].as_u64().unwrap() > 1000);
+            assert_eq!(m["contacts_per_world"], 0.0);
+            assert!(m["rows_per_world"].is_null(), "no rows from the GPU yet: n/a, not a number");
+            // Each peer's entry: figures, or why there are none.
+            for peer in ["mjx", "warp"] {
+                let p = &m[peer];
+                match p["error"].as_str() {
+                    Some(e) => assert!(!e.is_empty(), "{peer}: {p}"),
+                    None => assert!(p["random_sps"].as_f64().is_some_and(|x| x > 0.0), "{peer}: {p}"),
+                }
+            }
+            let warp = m["warp"]["error"].as_str().unwrap_or_default();
+            assert!(warp.contains("No module named 'mujoco_warp'") || m["warp"]["random_sps"].is_number(), "{warp}");
+        }
+    }
+}
