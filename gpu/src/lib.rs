@@ -162,7 +162,12 @@ pub fn wgpu_client() -> Result<ComputeClient<WgpuRuntime>, GpuError> {
 #[cfg(feature = "cuda")]
 pub fn cuda_client() -> Result<ComputeClient<cubecl::cuda::CudaRuntime>, GpuError> {
     use_kernel_cache();
-    client_or_no_device(|| cubecl::cuda::CudaRuntime::client(&Default::default()))
+    client_or_no_device(|| cubecl::cuda::CudaRuntime::client(&Default::default())).map_err(|e| match e {
+        GpuError::NoDevice(why) => GpuError::NoDevice(format!(
+            "CUDA runtime: {why} (it loads the NVIDIA driver's libcuda and NVRTC at run time; `--gpu-runtime wgpu` runs on Vulkan)"
+        )),
+        other => other,
+    })
 }
 
 /// Where compiled kernels are kept between processes: `$MXT_KERNEL_CACHE`
@@ -227,13 +232,27 @@ fn client_or_no_device<R: Runtime>(make: impl FnOnce() -> ComputeClient<R> + std
     static HOOK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _guard = HOOK.lock().unwrap_or_else(|e| e.into_inner());
     let hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
+    // The first panic message of the attempt, whatever its thread: a
+    // runtime's device thread (CUDA's) panics with the cause, and the
+    // client only sees the channel close.
+    static FIRST: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+    *FIRST.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    std::panic::set_hook(Box::new(|info| {
+        let mut first = FIRST.lock().unwrap_or_else(|e| e.into_inner());
+        if first.is_none() {
+            *first = Some(panic_text(info.payload()));
+        }
+    }));
     let r = std::panic::catch_unwind(make);
     std::panic::set_hook(hook);
     r.map_err(|e| {
-        let msg = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
-        GpuError::NoDevice(msg)
+        let first = FIRST.lock().unwrap_or_else(|e| e.into_inner()).take();
+        GpuError::NoDevice(first.unwrap_or_else(|| panic_text(&*e)))
     })
+}
+
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    payload.downcast_ref::<String>().cloned().or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default()
 }
 
 #[cfg(feature = "cuda")]

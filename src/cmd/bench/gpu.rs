@@ -260,7 +260,7 @@ pub fn run(args: GpuArgs) -> anyhow::Result<()> {
     for n in &names {
         catalogue.entry(n)?;
     }
-    let python = args.peer_python.clone().map(|p| super::python_path(Some(p))).transpose()?;
+    let python = args.peer_python.as_deref().map(peer_python).transpose()?;
     // No device is an error before anything is compiled.
     let t = Instant::now();
     probe(args.gpu_runtime)?;
@@ -322,7 +322,7 @@ pub fn run(args: GpuArgs) -> anyhow::Result<()> {
     let out = json!({
         "steps": args.steps, "seed": args.seed, "worlds": args.worlds, "runtime": args.gpu_runtime.name(), "device_open_s": device_s,
         "kernel_cache": mxt_gpu::kernel_cache_dir(),
-        "if_refused": format!("{:?}", args.if_refused), "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+        "if_refused": match args.if_refused { IfRefused::Report => "report", IfRefused::DisableConstraints => "disable-constraints" }, "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
         "peer_versions": peers.as_ref().map(|p| p["versions"].clone()),
         "rows": report,
     });
@@ -332,6 +332,22 @@ pub fn run(args: GpuArgs) -> anyhow::Result<()> {
         print_report(&out);
     }
     Ok(())
+}
+
+/// `--peer-python`: a path (absolute, since the peers run in the temp
+/// directory) or a name on `PATH`; an error before anything is measured
+/// when it is neither.
+fn peer_python(p: &std::path::Path) -> anyhow::Result<PathBuf> {
+    if p.components().count() > 1 {
+        if !p.is_file() {
+            bail!("--peer-python {}: no such file", p.display());
+        }
+        return Ok(std::path::absolute(p)?);
+    }
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    std::env::split_paths(&path).map(|d| d.join(p)).find(|c| c.is_file()).with_context(|| {
+        format!("--peer-python {}: not found on PATH (give a path to a Python with mujoco, mujoco_warp and jax)", p.display())
+    })
 }
 
 /// A client of the runtime, so that a missing device is reported first.
