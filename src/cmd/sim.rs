@@ -185,6 +185,11 @@ impl Batch {
         on_gpu!(self, g => g.read_data(name), _c => None)
     }
 
+    /// Per world, the constraint rows of the last step (GPU batches).
+    pub fn gpu_rows(&self) -> Option<Vec<usize>> {
+        on_gpu!(self, g => g.solver_counts().ok().map(|c| c.iter().map(|k| k.nefc).collect()), _c => None)
+    }
+
     /// The CPU batch, if it is one.
     pub fn as_cpu_mut(&mut self) -> Option<&mut CpuPhysics> {
         on_gpu!(self, _g => None, c => Some(c))

@@ -179,8 +179,7 @@ fn measure(row: &Row, n: usize, args: &GpuArgs) -> anyhow::Result<Value> {
     instabilities += gpu.physics_mut().rollout(&seq, k)?.len();
     let random = sps(n, k, t.elapsed());
     let (ncon, dropped) = contacts(gpu.physics())?;
-    // Rows per world once the device holds them (`nefc`); none before.
-    let rows = gpu.device_data("nefc").map(|v| v.iter().sum::<f64>() / n as f64);
+    let rows = gpu.gpu_rows().map(|v| v.iter().sum::<usize>() as f64 / n as f64);
     let bytes = gpu.device_bytes_per_world();
     let label = gpu.label();
     drop(gpu);
