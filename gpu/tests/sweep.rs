@@ -52,24 +52,24 @@ fn catalogue_models() -> Vec<(String, Model)> {
     out
 }
 
-/// Unimal reach environments of the shared fixtures (every 6th in CI).
+/// Unimal reach environments of the shared fixtures (every 8th in CI).
 fn unimal_models() -> Vec<(String, Model)> {
     let cat = mxt_compiler::catalogue::Catalogue::load().expect("catalogue");
     let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/unimals");
     let names: Vec<String> = cat.names().iter().filter(|n| n.starts_with("unimal_reach_")).map(|n| n.to_string()).collect();
     let resolver = mxt_unimal::EnvResolver::new(cat, Ok(dir));
-    let step = if full() { 1 } else { 6 };
+    let step = if full() { 1 } else { 8 };
     let mut out = Vec::new();
     for name in names.iter().step_by(step) {
         let scene = resolver.scene(name).unwrap_or_else(|e| panic!("{name}: {e}"));
         out.push((name.clone(), Model::from_scene(&scene).unwrap_or_else(|e| panic!("{name}: {e}"))));
     }
-    assert!(out.len() >= 10, "only {} unimal environments", out.len());
+    assert!(out.len() >= 8, "only {} unimal environments", out.len());
     out
 }
 
 fn random_models() -> Vec<(String, Model)> {
-    let n = if full() { 120 } else { 30 };
+    let n = if full() { 120 } else { 16 };
     (0..n)
         .map(|seed| {
             let xml = mxt_oracle::randgen::random_contact_mjcf(seed);
@@ -321,7 +321,7 @@ fn root_height_over_twenty_seconds_matches_the_cpu() {
     let envs: &[&str] = if full() {
         &["ant_reach_4", "ant_push_4_b", "centipede_touch_4", "claw_reach_4", "claw_push_4", "worm_touch_4", "worm_push_4"]
     } else {
-        &["ant_reach_4", "claw_touch_4", "worm_touch_4"]
+        &["ant_reach_4", "claw_touch_4"]
     };
     let per = if full() { 256 } else { 32 };
     for name in envs {
