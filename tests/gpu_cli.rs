@@ -126,17 +126,17 @@ fn gpu_forward_writes_the_cpu_fields() {
 
 #[test]
 fn gpu_refusals_and_missing_devices_are_errors() {
-    // The compiled ant has contacts: the GPU backend's refusal, as an error.
+    // The ant with the RK4 integrator: the GPU backend's refusal, as an error.
     let mut scene = compose::compile_env("ant_reach_4").expect("compile");
-    let contacts = tmp("ant_contacts.xml");
-    std::fs::write(&contacts, mjcf::write_mjcf(&scene)).expect("write");
-    let run = mxt().arg("step").arg(&contacts).args(["--steps", "1", "--sim", "gpu"]).output().expect("mxt runs");
+    scene.option.integrator = mxt_compiler::scene::Integrator::RK4;
+    let rk4 = tmp("ant_rk4.xml");
+    std::fs::write(&rk4, mjcf::write_mjcf(&scene)).expect("write");
+    let run = mxt().arg("step").arg(&rk4).args(["--steps", "1", "--sim", "gpu"]).output().expect("mxt runs");
     let err = String::from_utf8_lossy(&run.stderr);
     assert_eq!(run.status.code(), Some(1), "{err}");
-    assert!(err.contains("error: gpu physics: model 'ant_reach_4' uses contacts"), "{err}");
+    assert!(err.contains("error: gpu physics: model 'ant_reach_4' uses the RK4 integrator"), "{err}");
 
     // No Vulkan driver at all: GpuError::NoDevice's message and its hint.
-    scene.option.flags.constraint = false;
     let run = mxt()
         .arg("step")
         .arg(smooth_ant())
@@ -153,32 +153,27 @@ fn gpu_refusals_and_missing_devices_are_errors() {
 
 #[test]
 fn bench_gpu_prints_rows_refusals_and_peer_failures() {
-    // As compiled, the ant has contacts: its row prints the refusal.
-    let run = mxt().args(["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "8", "--steps", "2"]).output().expect("mxt runs");
-    let out = String::from_utf8_lossy(&ok(run, "mxt bench gpu").stdout).to_string();
-    assert!(out.contains("settings: as compiled") && out.contains("refused: gpu physics: model 'ant_reach_4' uses contacts"), "{out}");
-
-    // With constraints disabled on request, they run and say so; the
+    // As compiled (contacts, limits), the catalogue runs on the GPU; the
     // division's mixed batch is a row of its own.
     let run = mxt()
         .args(["bench", "gpu", "--envs", "claw_reach_4", "--division", "code_ant_reach_zs_5_train", "--worlds", "8,12"])
-        .args(["--steps", "3", "--if-refused", "disable-constraints"])
+        .args(["--steps", "3"])
         .output()
         .expect("mxt runs");
     let out = String::from_utf8_lossy(&ok(run, "mxt bench gpu --division").stdout).to_string();
     assert!(out.contains("code_ant_reach_zs_5_train: mixed batch of 4 environments"), "{out}");
-    assert!(out.contains("settings (every environment): constraints disabled"), "{out}");
-    // 6 rows (claw, the division's 4 ants, the mixed batch) of 2 sizes, each with rows/world "n/a".
+    assert!(!out.contains("refused"), "{out}");
+    // 6 rows (claw, the division's 4 ants, the mixed batch) of 2 sizes, each with its rows per world.
     let lines: Vec<&str> = out.lines().filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()) && l.contains(" + ")).collect();
     assert_eq!(lines.len(), 12, "{out}");
-    assert!(lines.iter().all(|l| l.contains(" n/a ")), "{out}");
+    assert!(lines.iter().all(|l| !l.contains(" n/a ")), "{out}");
 
     // The peers: MJX (JAX on the CPU in the oracle venv) measures, MuJoCo
     // Warp (not installed there) is an error in the rows, not the end of the run.
     let python = mxt_oracle::client::oracle_python();
     let run = mxt()
         .args(["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "4,8", "--steps", "2"])
-        .args(["--if-refused", "disable-constraints", "--json", "--peer-python"])
+        .args(["--json", "--peer-python"])
         .arg(&python)
         .output()
         .expect("mxt runs");
@@ -187,7 +182,7 @@ fn bench_gpu_prints_rows_refusals_and_peer_failures() {
     assert_eq!(rows.len(), 1);
     for r in rows {
         let settings = r["envs"][0]["settings"].as_str().expect("settings");
-        assert!(settings.starts_with("constraints disabled"), "{settings}");
+        assert!(settings.starts_with("as compiled"), "{settings}");
         let runs = r["runs"].as_array().expect("runs");
         assert_eq!(runs.iter().map(|m| m["worlds"].as_u64().unwrap()).collect::<Vec<_>>(), [4, 8]);
         for m in runs {
@@ -197,8 +192,10 @@ fn bench_gpu_prints_rows_refusals_and_peer_failures() {
             }
             assert!(m["cpu"]["random_sps"].as_f64().unwrap() > 0.0);
             assert!(m["device_bytes_per_world"].as_u64().unwrap() > 1000);
-            assert_eq!(m["contacts_per_world"], 0.0);
-            assert!(m["rows_per_world"].is_null(), "no rows from the GPU yet: n/a, not a number");
+            // Contacts as the CPU's; rows a number (the GPU hands them out).
+            let ncon = m["contacts_per_world"].as_f64().unwrap();
+            assert!(m["rows_per_world"].as_f64().is_some(), "{m}");
+            assert_eq!(ncon, m["cpu"]["contacts_per_world"].as_f64().unwrap(), "{m}");
             // Each peer's entry: figures, or why there are none.
             for peer in ["mjx", "warp"] {
                 let p = &m[peer];
