@@ -78,10 +78,8 @@ pub fn unsupported(m: &Model) -> Option<String> {
     if m.disabled(disable::CONSTRAINT) {
         return None;
     }
-    if m.has_constraints() {
-        if m.opt.solver == Solver::PGS {
-            return Some("the PGS solver (Newton and CG are on the GPU)".into());
-        }
+    if m.has_constraints() && m.opt.solver == Solver::PGS {
+        return Some("the PGS solver (Newton and CG are on the GPU)".into());
     }
     None
 }
