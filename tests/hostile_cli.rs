@@ -192,14 +192,16 @@ fn model_commands_survive_hostile_models() {
     let (code, err) = survives("10,000 free boxes", &["step", models(&dir)[2].1.to_str().expect("utf-8"), "--steps", "1"]);
     assert_eq!(code, 0, "10,000 free boxes must step:\n{err}");
     // Bad batch sizes and simulator flags: errors that say which flag.
-    let bad: [(&str, &[&str], &str); 8] = [
+    // The good model has contacts and limits: the GPU backend runs it.
+    let (code, err) = survives("gpu step", &["step", g, "--steps", "1", "--sim", "gpu"]);
+    assert_eq!(code, 0, "mxt step --sim gpu on the good model failed:\n{err}");
+    let bad: [(&str, &[&str], &str); 7] = [
         ("zero worlds", &["--worlds", "0"], "--worlds must be at least 1"),
         ("absurd worlds", &["--worlds", "100000000000"], "--worlds 100000000000"),
         ("worlds beyond memory", &["--worlds", "60000000"], "of host memory"),
         ("negative worlds", &["--worlds", "-3"], "'-3'"),
         ("unknown simulator", &["--sim", "tpu"], "--sim"),
         ("runtime without gpu", &["--gpu-runtime", "wgpu"], "--gpu-runtime applies to --sim gpu"),
-        ("gpu refuses contacts", &["--sim", "gpu"], "gpu physics: model 'good' uses contacts"),
         ("gpu worlds zero", &["--sim", "gpu", "--worlds", "0"], "--worlds must be at least 1"),
     ];
     for (case, flags, says) in bad {
