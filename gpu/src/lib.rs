@@ -410,11 +410,9 @@ impl<R: Runtime> GpuPhysics<R> {
     /// [`GpuPhysics::read_data`] gives `qM`, `qacc`, `efc`, ... of the state
     /// as it is.
     pub fn forward(&mut self) {
-        let n = self.models.len();
         self.launch_pre(None, 0, kernel::MODE_FORWARD, true);
         self.launch_solve(kernel::MODE_FORWARD);
-        self.launch_post(kernel::MODE_FORWARD, false, 0);
-        let _ = n;
+        self.launch_post(kernel::MODE_FORWARD, false);
     }
 
     /// The first `len` numbers of slab array `k` of every world, world
@@ -520,8 +518,13 @@ impl<R: Runtime> GpuPhysics<R> {
             seq.is_some() as u32,
             mode,
             first as u32,
-            (self.rec.len / (4 * nworld)) as u32,
+            self.record_cap() as u32,
         );
+    }
+
+    /// Instability records per world that `rec` holds.
+    fn record_cap(&self) -> usize {
+        self.rec.len / (4 * self.models.len())
     }
 
     /// The solve kernel until every taking-part world's solve is done: one
@@ -555,7 +558,7 @@ impl<R: Runtime> GpuPhysics<R> {
         }
     }
 
-    fn launch_post(&self, mode: u32, final_check: bool, cap: usize) {
+    fn launch_post(&self, mode: u32, final_check: bool) {
         let nworld = self.models.len();
         kernel::post_kernel::launch::<R>(
             &self.client,
@@ -570,7 +573,7 @@ impl<R: Runtime> GpuPhysics<R> {
             nworld as u32,
             mode,
             final_check as u32,
-            cap as u32,
+            self.record_cap() as u32,
         );
     }
 
@@ -594,14 +597,14 @@ impl<R: Runtime> GpuPhysics<R> {
         if self.rec.len < 4 * cap * nworld {
             self.rec = record_buffer(&self.client, n, nworld);
         }
-        let cap = self.rec.len / (4 * nworld);
+        let cap = self.record_cap();
         for k in 0..n {
             self.launch_pre(seq, k, kernel::MODE_STEP, k == 0);
             self.launch_solve(kernel::MODE_STEP);
-            self.launch_post(kernel::MODE_STEP, false, cap);
+            self.launch_post(kernel::MODE_STEP, false);
             self.launch_pre(seq, k, kernel::MODE_REDO, false);
             self.launch_solve(kernel::MODE_REDO);
-            self.launch_post(kernel::MODE_REDO, k + 1 == n, cap);
+            self.launch_post(kernel::MODE_REDO, k + 1 == n);
         }
         let counts = self.counts();
         // A device that stops long loops (lavapipe ends a shader's loops
