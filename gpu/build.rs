@@ -2,18 +2,24 @@
 //! (`kernel_cache_dir` in lib.rs). CubeCL keys a cached kernel by its name
 //! and launch settings, not by its code, so a changed kernel would load the
 //! old one's compiled form; a hash of everything the kernels are compiled
-//! from (this crate's sources, and those of the path dependencies whose
-//! constants they take) gives every build of the kernels a directory of its
-//! own.
+//! from (this crate's sources, those of the path dependencies whose
+//! constants they take, and those of the device environment runtime
+//! `mxt-gpu-env`, whose kernels share the cache) gives every build of the
+//! kernels a directory of its own.
 
 use std::path::{Path, PathBuf};
 
 fn main() {
-    let dirs = ["src", "../sim/src", "../scene/src"];
+    let dirs = ["src", "../sim/src", "../scene/src", "../gpu_env/src", "../compiler/src/mtg.rs"];
     let mut files = Vec::new();
     for d in dirs {
         println!("cargo:rerun-if-changed={d}");
-        walk(Path::new(d), &mut files);
+        let p = Path::new(d);
+        if p.is_file() {
+            files.push(p.to_path_buf());
+        } else {
+            walk(p, &mut files);
+        }
     }
     files.sort();
     // FNV-1a over each file's path and bytes.

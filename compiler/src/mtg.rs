@@ -32,8 +32,8 @@ pub const MTG_VERSION: u32 = 1;
 /// Goal slots of the original's goal encoding (3 slots x 2 columns).
 pub const GOAL_SLOTS: usize = 3;
 
-/// Clip bounds of the original observer (facts 7.2).
-const VEL_CLIP: f64 = 10.0;
+/// Clip bounds of the original observer (facts 7.2); `vel` columns lie in `[-VEL_CLIP, VEL_CLIP]`.
+pub const VEL_CLIP: f64 = 10.0;
 const MASS_CLIP: f64 = 100.0;
 const INERTIA_CLIP: f64 = 10.0;
 /// Actuator strength scale of the `gear` feature.

@@ -66,14 +66,17 @@ pub struct Step {
     pub instability: Option<Instability>,
 }
 
-/// A goal slot resolved to body ids.
+/// A goal slot resolved to body ids (for other runtimes of the same task:
+/// the device one of `mxt-gpu-env` reads these).
 #[derive(Clone, Debug)]
-struct GoalRt {
-    body: usize,
-    targets: Vec<usize>,
-    metric: Metric,
-    d_min: f64,
-    d_max: f64,
+pub struct GoalRt {
+    /// The goal body.
+    pub body: usize,
+    /// The bodies that must reach it (the nearest counts).
+    pub targets: Vec<usize>,
+    pub metric: Metric,
+    pub d_min: f64,
+    pub d_max: f64,
 }
 
 /// Something placed at reset: a mocap marker or a free object.
@@ -93,13 +96,14 @@ enum Place {
     Free(usize, usize),
 }
 
+/// A reward term resolved to body ids: `(raw(a, b) + offset) * scale`.
 #[derive(Clone, Debug)]
-struct RewardRt {
-    kind: RewardKind,
-    a: Vec<usize>,
-    b: usize,
-    scale: f64,
-    offset: f64,
+pub struct RewardRt {
+    pub kind: RewardKind,
+    pub a: Vec<usize>,
+    pub b: usize,
+    pub scale: f64,
+    pub offset: f64,
 }
 
 /// The state a world starts an episode from: the model's reference state
@@ -522,6 +526,16 @@ impl EnvTask {
     /// The task's goal slots (bodies, targets, metric, d_min, d_max).
     pub fn goal_specs(&self) -> &[Goal] {
         &self.task.goals
+    }
+
+    /// The goal slots resolved to body ids, in slot order.
+    pub fn goal_ids(&self) -> &[GoalRt] {
+        &self.goals
+    }
+
+    /// The reward terms resolved to body ids, in task order.
+    pub fn reward_ids(&self) -> &[RewardRt] {
+        &self.reward
     }
 
     /// The observation: `rows x (width * history)`, row-major in MTG layout

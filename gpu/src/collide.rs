@@ -248,7 +248,7 @@ pub fn push_block(store: &mut Store, m: &Model) -> i32 {
 // ---- small helpers ---------------------------------------------------------
 
 #[cube]
-fn dot3(a: V3, b: V3) -> f32 {
+pub fn dot3(a: V3, b: V3) -> f32 {
     a.x * b.x + a.y * b.y + a.z * b.z
 }
 

@@ -64,12 +64,12 @@ assign_fields!(Q4Expand, w, x, y, z);
 assign_fields!(V6Expand, a0, a1, a2, l0, l1, l2);
 
 #[cube]
-pub(crate) fn v3(x: f32, y: f32, z: f32) -> V3 {
+pub fn v3(x: f32, y: f32, z: f32) -> V3 {
     V3 { x, y, z }
 }
 
 #[cube]
-pub(crate) fn ld3(a: &Array<f32>, i: usize) -> V3 {
+pub fn ld3(a: &Array<f32>, i: usize) -> V3 {
     V3 { x: a[i], y: a[i + 1], z: a[i + 2] }
 }
 
@@ -81,7 +81,7 @@ pub(crate) fn st3(a: &mut Array<f32>, i: usize, v: V3) {
 }
 
 #[cube]
-pub(crate) fn ld4(a: &Array<f32>, i: usize) -> Q4 {
+pub fn ld4(a: &Array<f32>, i: usize) -> Q4 {
     Q4 { w: a[i], x: a[i + 1], y: a[i + 2], z: a[i + 3] }
 }
 
@@ -114,22 +114,22 @@ fn zero6() -> V6 {
 }
 
 #[cube]
-pub(crate) fn add3(a: V3, b: V3) -> V3 {
+pub fn add3(a: V3, b: V3) -> V3 {
     V3 { x: a.x + b.x, y: a.y + b.y, z: a.z + b.z }
 }
 
 #[cube]
-pub(crate) fn sub3(a: V3, b: V3) -> V3 {
+pub fn sub3(a: V3, b: V3) -> V3 {
     V3 { x: a.x - b.x, y: a.y - b.y, z: a.z - b.z }
 }
 
 #[cube]
-pub(crate) fn scale3(a: V3, s: f32) -> V3 {
+pub fn scale3(a: V3, s: f32) -> V3 {
     V3 { x: a.x * s, y: a.y * s, z: a.z * s }
 }
 
 #[cube]
-pub(crate) fn cross3(a: V3, b: V3) -> V3 {
+pub fn cross3(a: V3, b: V3) -> V3 {
     V3 { x: a.y * b.z - a.z * b.y, y: a.z * b.x - a.x * b.z, z: a.x * b.y - a.y * b.x }
 }
 
@@ -177,7 +177,7 @@ fn is_identity(q: Q4) -> bool {
 
 /// `mju_mulQuat`.
 #[cube]
-pub(crate) fn mul_quat(a: Q4, b: Q4) -> Q4 {
+pub fn mul_quat(a: Q4, b: Q4) -> Q4 {
     Q4 {
         w: a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
         x: a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
@@ -262,7 +262,7 @@ fn axis_angle2quat(axis: V3, angle: f32) -> Q4 {
 }
 
 #[cube]
-pub(crate) fn norm3(v: V3) -> f32 {
+pub fn norm3(v: V3) -> f32 {
     f32::sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
 }
 

@@ -396,6 +396,26 @@ impl<R: Runtime> GpuPhysics<R> {
         &self.client
     }
 
+    /// The device buffer that holds every world's `Data` (f32) and its
+    /// length in numbers, for kernels of other crates that read or write
+    /// worlds in place (the device environment runtime, `mxt-gpu-env`):
+    /// with [`GpuPhysics::field_start`] they find a world's arrays in it.
+    pub fn data_buffer(&self) -> (Handle, usize) {
+        (self.d.handle.clone(), self.d.len)
+    }
+
+    /// Where `field` of world `w` starts in [`GpuPhysics::data_buffer`]
+    /// (the field's values follow contiguously, `field.size(model)` of them).
+    pub fn field_start(&self, w: usize, field: Field) -> Result<usize, PhysicsError> {
+        self.check_worlds(&[w])?;
+        Ok(self.base[w] + self.slots[self.world_slot[w]].data_offsets[data_index(field)])
+    }
+
+    /// `Err` once the device's state is no longer trusted ([`GpuPhysics::fault`]).
+    pub fn check(&self) -> Result<(), PhysicsError> {
+        self.check_fault()
+    }
+
     fn cubes(&self, n: usize) -> CubeCount {
         CubeCount::Static((n as u32).div_ceil(CUBE).max(1), 1, 1)
     }
