@@ -209,3 +209,34 @@ fn bench_gpu_prints_rows_refusals_and_peer_failures() {
         }
     }
 }
+
+/// `mxt train-expert --sim gpu`: the training rollouts step on the GPU
+/// batch (the evaluation on the CPU) and the run writes its files; a run
+/// resumed from its checkpoint on the GPU continues it; `--gpu-runtime`
+/// needs `--sim gpu`.
+#[test]
+fn train_expert_rollouts_run_on_the_gpu() {
+    let out = tmp("expert_gpu");
+    let _ = std::fs::remove_dir_all(&out);
+    let base = ["train-expert", "ant_reach_2", "--sim", "gpu", "--num-envs", "4", "--batch-size", "4", "--minibatches", "1"];
+    let run = |steps: &str, resume: bool| {
+        let mut c = mxt();
+        c.args(base).args(["--steps", steps, "--eval-episodes", "2", "--quiet", "--out"]).arg(&out);
+        if resume {
+            c.arg("--resume");
+        }
+        ok(c.output().expect("mxt runs"), "mxt train-expert --sim gpu")
+    };
+    // One update (4 environments x 5 steps) each: lavapipe steps slowly.
+    let first = run("20", false);
+    let text = String::from_utf8_lossy(&first.stdout);
+    assert!(text.contains("trained ant_reach_2 for 20 env steps"), "{text}");
+    for f in ["learning.csv", "expert.mxtppo", "policy.mxtexp"] {
+        assert!(out.join(f).exists(), "{f} missing after a GPU run");
+    }
+    let second = run("40", true);
+    let text = String::from_utf8_lossy(&second.stdout);
+    assert!(text.contains("for 40 env steps"), "{text}");
+    let bad = mxt().args(["train-expert", "ant_reach_2", "--gpu-runtime", "wgpu", "--out"]).arg(&out).output().expect("mxt runs");
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--gpu-runtime applies to --sim gpu only"));
+}

@@ -28,7 +28,11 @@ pub struct Throughput {
 /// Steps a [`VecEnv`] of `scenes` for 5 untimed then `steps` timed control
 /// steps on the current rayon pool; actions are drawn before the clock starts.
 pub fn measure(scenes: &[Scene], cfg: &EnvConfig, steps: usize, seed: u64) -> Result<Throughput> {
-    let mut venv = VecEnv::new(scenes, cfg, seed)?;
+    measure_vec_env(VecEnv::new(scenes, cfg, seed)?, steps, seed)
+}
+
+/// [`measure`] of a [`VecEnv`] already built (e.g. over a GPU batch).
+pub fn measure_vec_env(mut venv: VecEnv, steps: usize, seed: u64) -> Result<Throughput> {
     let mut rng = Rng::new(seed ^ 1);
     let mut draw = |venv: &VecEnv| -> Vec<Vec<f64>> {
         venv.envs()
@@ -57,6 +61,6 @@ pub fn measure(scenes: &[Scene], cfg: &EnvConfig, steps: usize, seed: u64) -> Re
         resets += venv.ended().iter().filter(|e| e.is_some()).count();
     }
     let seconds = t.elapsed().as_secs_f64().max(1e-12);
-    let rate = (steps * scenes.len()) as f64 / seconds;
-    Ok(Throughput { envs: scenes.len(), steps, seconds, env_steps_per_s: rate, physics_steps_per_s: rate * skip, resets })
+    let rate = (steps * venv.len()) as f64 / seconds;
+    Ok(Throughput { envs: venv.len(), steps, seconds, env_steps_per_s: rate, physics_steps_per_s: rate * skip, resets })
 }

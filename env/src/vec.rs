@@ -180,6 +180,14 @@ impl VecEnv {
         Ok(v)
     }
 
+    /// Restarts every environment at episode 0 of the seed sequence of
+    /// `seed` (the same episodes as a new `VecEnv` with that seed, on the
+    /// same batch).
+    pub fn reseed(&mut self, seed: u64) {
+        self.seed = seed;
+        self.reset();
+    }
+
     /// Restarts every environment at episode 0 of its seed sequence.
     pub fn reset(&mut self) {
         self.episodes.fill(0);
@@ -309,6 +317,12 @@ impl VecEnv {
     /// The batched physics under the environments.
     pub fn physics(&self) -> &dyn Physics {
         &*self.physics
+    }
+
+    /// The batched physics, for edits (scripted states in tests); the
+    /// environments see an edit at the next step, when they observe again.
+    pub fn physics_mut(&mut self) -> &mut dyn Physics {
+        &mut *self.physics
     }
 
     /// Number of environments.

@@ -9,6 +9,7 @@
 use cubecl::prelude::*;
 use mxt_gpu::collide::dot3;
 use mxt_gpu::kernel::{cross3, ld3, ld4, mul_quat, norm3, scale3, sub3, v3, Q4, V3};
+use mxt_gpu::layout::PI_F32;
 
 use crate::table::*;
 
@@ -211,8 +212,7 @@ fn observe(ti: &Array<i32>, tf: &Array<f32>, wt: &Array<u32>, d: &Array<f32>, ob
                         v = 0.5;
                     } else {
                         // rem_euclid(q + pi, 2 pi) / (2 pi)
-                        let turn = 2.0 * 3.141_592_7f32;
-                        let x = (q + 3.141_592_7f32) / turn;
+                        let x = (q + PI_F32) / (2.0 * PI_F32);
                         v = x - f32::floor(x);
                     }
                 }
@@ -373,7 +373,9 @@ pub fn task_kernel(
                 let dist = goal_distance(ti, d, h, o_xipos, g);
                 let d_min = tf[f_goal + 2 * g];
                 let d_max = tf[f_goal + 2 * g + 1];
-                if !(dist < d_min) {
+                // A NaN distance is no success, as on the CPU.
+                let below = dist < d_min;
+                if !below {
                     success = false;
                 }
                 normalized += (dist - d_min) / (d_max - d_min);

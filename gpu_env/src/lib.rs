@@ -177,9 +177,9 @@ impl<R: Runtime> GpuVecEnv<R> {
                     h
                 }
             };
-            let at = |f: Field| physics.field_start(i, f).map(|x| x as u32).map_err(device_err);
+            let at = |f: Field| physics.field_start(i, f).map_err(device_err);
             wt.extend([
-                h as u32,
+                h,
                 at(Field::Qpos)?,
                 at(Field::Qvel)?,
                 at(Field::Xipos)?,
@@ -187,23 +187,25 @@ impl<R: Runtime> GpuVecEnv<R> {
                 at(Field::Cvel)?,
                 at(Field::SubtreeCom)?,
                 at(Field::Ctrl)?,
-                (i * rows * width) as u32,
+                i * rows * width,
             ]);
             row_mask[i * rows..i * rows + e.rows()].fill(1.0);
             for (r, &m) in e.action_mask().iter().enumerate() {
                 action_mask[i * rows + r] = f32::from(m);
             }
         }
-        if tables.ti.len() > i32::MAX as usize || wt.iter().any(|&x| x == u32::MAX) {
-            return Err(Error::invalid("gpu vec env", "the batch's tables exceed the device's index range"));
+        let obs_len = n * rows * width;
+        if tables.ti.len() > i32::MAX as usize || wt.iter().chain([&obs_len]).any(|&x| x > u32::MAX as usize) {
+            return Err(Error::invalid("gpu vec env", "the batch's tables or observations exceed the device's 32-bit indices"));
         }
+        let wt: Vec<u32> = wt.into_iter().map(|x| x as u32).collect();
         let client = physics.client().clone();
         let zeros_n = vec![0u32; n];
         let v = GpuVecEnv {
             ti: upload_i32(&client, &tables.ti),
             tf: upload_f32(&client, &tables.tf),
             wt: upload_u32(&client, &wt),
-            obs: upload_f32(&client, &vec![0.0; n * rows * width]),
+            obs: upload_f32(&client, &vec![0.0; obs_len]),
             out: upload_f32(&client, &vec![0.0; n * O_STRIDE]),
             div: upload_u32(&client, &zeros_n),
             bad: upload_u32(&client, &zeros_n),

@@ -51,7 +51,7 @@ impl GpuRuntime {
 /// The simulator flags, flattened into a command's arguments.
 #[derive(clap::Args, Clone, Debug)]
 pub struct SimArgs {
-    /// Simulator: cpu (mxt-sim, f64) or gpu (mxt-gpu, f32; constraint-free models for now).
+    /// Simulator: cpu (mxt-sim, f64) or gpu (mxt-gpu, f32).
     #[arg(long, value_enum, default_value_t = Sim::Cpu)]
     pub sim: Sim,
     /// Runtime of --sim gpu: wgpu (Vulkan; lavapipe without a GPU) or cuda (mxt built with `--features cuda`) [default: wgpu].
@@ -158,6 +158,11 @@ impl Batch {
                 bail!("--gpu-runtime cuda: this mxt was built without CUDA (rebuild with `cargo build --release --features cuda`)")
             }
         }
+    }
+
+    /// The batch behind the seam, owned (for a `VecEnv`).
+    pub fn into_physics(self) -> Box<dyn Physics> {
+        on_gpu!(self, g => Box::new(g) as Box<dyn Physics>, c => Box::new(c) as Box<dyn Physics>)
     }
 
     pub fn physics(&self) -> &dyn Physics {

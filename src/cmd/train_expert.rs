@@ -22,6 +22,11 @@ const TOY: &str = "toy:point_mass";
 pub struct Args {
     /// Environment name (catalogue or unimal), or `toy:point_mass`.
     pub env: String,
+    /// Simulator of the training rollouts (`--sim gpu`: the batch on the GPU,
+    /// the task runtime and the learner on the host); evaluations run on the
+    /// CPU simulator (f64) either way.
+    #[command(flatten)]
+    pub sim: super::sim::SimArgs,
     /// Total environment steps (a resumed run trains up to this count).
     #[arg(long, default_value_t = 10_000_000)]
     pub steps: u64,
@@ -93,7 +98,7 @@ pub struct Args {
     #[arg(long)]
     pub time_limit: Option<f64>,
     /// Learner backend: ndarray (CPU) or wgpu (GPU; needs a build with `--features gpu`).
-    /// The environments always step on the CPU; checkpoints are the same on both.
+    /// The environments step on the simulator of --sim; checkpoints are the same on both.
     #[arg(long, default_value = "ndarray")]
     pub backend: String,
 }
@@ -205,8 +210,18 @@ mod sim {
     pub fn train_sim(c: &PpoConfig, args: &Args) -> anyhow::Result<RunSummary> {
         let scene = mxt_unimal::env_scene(&args.env)?;
         let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
-        let mut envs =
-            SimEnvs::new(&scene, &cfg, c.num_envs)?.with_progress_reward(c.progress_reward).with_heading_reward(c.heading_reward)?;
+        let envs = match args.sim.sim {
+            crate::cmd::sim::Sim::Cpu => {
+                args.sim.runtime()?;
+                SimEnvs::new(&scene, &cfg, c.num_envs)?
+            }
+            crate::cmd::sim::Sim::Gpu => {
+                let model = std::sync::Arc::new(mxt_sim::Model::from_scene(&scene)?);
+                let batch = crate::cmd::sim::Batch::gpu(args.sim.runtime()?, vec![model; c.num_envs])?;
+                SimEnvs::with_physics(&scene, &cfg, batch.into_physics())?
+            }
+        };
+        let mut envs = envs.with_progress_reward(c.progress_reward).with_heading_reward(c.heading_reward)?;
         let mut eval = SimEnvs::new(&scene, &cfg, c.eval_episodes)?;
         train(&mut envs, &mut eval, c, args)
     }

@@ -28,6 +28,7 @@
 use mxt_compiler::scene::Scene;
 use mxt_compiler::{Error, Result};
 use mxt_env::{Env, EnvConfig, EnvTask, VecEnv};
+use mxt_sim::physics::Physics;
 
 use super::{EnvStep, Envs};
 
@@ -111,6 +112,21 @@ impl SimEnvs {
 
     /// Already built environments (same observation and action sizes).
     pub fn from_envs(envs: Vec<Env>) -> Result<SimEnvs> {
+        let vec = VecEnv::from_envs(envs, 0)?;
+        SimEnvs::from_vec_env(vec)
+    }
+
+    /// `n` copies of `scene` observed with `cfg`, over `physics` (any backend
+    /// of the batched-physics seam, e.g. the GPU's), whose world `i` must be
+    /// of the scene's model.
+    pub fn with_physics(scene: &Scene, cfg: &EnvConfig, physics: Box<dyn Physics>) -> Result<SimEnvs> {
+        let task = EnvTask::new(scene, cfg)?;
+        let vec = VecEnv::with_physics(vec![task; physics.nworld()], physics, 0)?;
+        SimEnvs::from_vec_env(vec)
+    }
+
+    fn from_vec_env(vec: VecEnv) -> Result<SimEnvs> {
+        let envs = vec.envs();
         let first = envs.first().ok_or_else(|| Error::invalid("PPO environments", "no environments"))?;
         let (obs_dim, action_dim) = (first.flat_obs().len(), first.action_dim());
         if let Some(e) = envs.iter().find(|e| e.flat_obs().len() != obs_dim || e.action_dim() != action_dim) {
@@ -125,7 +141,6 @@ impl SimEnvs {
             ));
         }
         let n = envs.len();
-        let vec = VecEnv::from_envs(envs, 0)?;
         let distance = vec.envs().iter().map(EnvTask::normalized_distance).collect();
         Ok(SimEnvs {
             vec,
@@ -190,9 +205,9 @@ impl Envs for SimEnvs {
     }
 
     fn reset(&mut self, seed: u64) -> Result<Vec<f64>> {
-        // Env::reset restores the model's reference state, so the clones'
-        // current state does not matter.
-        self.vec = VecEnv::from_tasks(self.vec.envs().to_vec(), seed)?;
+        // A reset restores the model's reference state (mj_resetData), so
+        // the batch's current state does not matter.
+        self.vec.reseed(seed);
         self.distance = self.vec.envs().iter().map(EnvTask::normalized_distance).collect();
         self.heading_cos = self.heading_cosines();
         Ok(self.flat_obs())
@@ -306,6 +321,28 @@ mod tests {
         }
         assert!(turned > 1e-3, "the actions never turned the worm, so the test checks nothing");
         assert!(ends >= 4, "expected episode ends, saw {ends}");
+    }
+
+    /// Over any batch of the seam (here a CPU one made apart), the same
+    /// steps as the default batch; and a reset with a new seed after some
+    /// steps gives the episodes of a batch built fresh with that seed.
+    #[test]
+    fn any_physics_batch_and_reseeding_give_the_same_steps() {
+        let scene = mxt_compiler::compose::compile_env("ant_touch_4").expect("catalogue env");
+        let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
+        let model = std::sync::Arc::new(mxt_sim::Model::from_scene(&scene).expect("model"));
+        let mut a = SimEnvs::new(&scene, &cfg, 2).unwrap();
+        let mut b = SimEnvs::with_physics(&scene, &cfg, Box::new(mxt_sim::CpuPhysics::new(model, 2).unwrap())).unwrap();
+        assert_eq!(a.reset(5).unwrap(), b.reset(5).unwrap());
+        let actions: Vec<f64> = (0..2 * a.action_dim()).map(|k| ((k as f64) * 0.3).cos()).collect();
+        for _ in 0..3 {
+            assert_eq!(a.step(&actions).unwrap(), b.step(&actions).unwrap());
+        }
+        let mut fresh = SimEnvs::new(&scene, &cfg, 2).unwrap();
+        assert_eq!(b.reset(9).unwrap(), fresh.reset(9).unwrap());
+        for _ in 0..3 {
+            assert_eq!(b.step(&actions).unwrap(), fresh.step(&actions).unwrap());
+        }
     }
 
     #[test]
