@@ -13,6 +13,7 @@
 
 use cubecl::prelude::*;
 
+use crate::integrate::euler;
 use crate::layout::*;
 
 // ---- small value types -----------------------------------------------------
@@ -293,7 +294,7 @@ pub(crate) fn sub_quat(qa: Q4, qb: Q4) -> V3 {
 
 /// `mju_quatIntegrate` on the quaternion at `a[i..i + 4]`.
 #[cube]
-fn quat_integrate(a: &mut Array<f32>, i: usize, vel: V3, scale: f32) {
+pub(crate) fn quat_integrate(a: &mut Array<f32>, i: usize, vel: V3, scale: f32) {
     let n = norm3(vel);
     let axis = normalized3(vel, n);
     let angle = scale * n;
@@ -681,7 +682,7 @@ fn row_len(mi: &Array<i32>, a_madr: usize, nv: usize, nm: usize, i: usize) -> us
 /// In-place L'DL factorization of the tree-sparse matrix at `d[o_ld..]`
 /// (`factor_ld`), pivots clamped to `MINVAL`, inverse diagonal to `d[o_dinv..]`.
 #[cube]
-fn factor_ld(mi: &Array<i32>, d: &mut Array<f32>, h: usize, o_ld: usize, o_dinv: usize) {
+pub(crate) fn factor_ld(mi: &Array<i32>, d: &mut Array<f32>, h: usize, o_ld: usize, o_dinv: usize) {
     let nv = hv(mi, h, H_NV);
     let nm = hv(mi, h, H_NM);
     let a_dparent = hv(mi, h, H_DOF_PARENTID);
@@ -1113,77 +1114,6 @@ pub fn forward_pre(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usiz
     actuation(mi, mf, d, h, b);
     fwd_acceleration(mi, d, h, b);
     crate::constraint::solver_init(mi, d, h, b);
-}
-
-/// `integrate_pos` with the velocity at `d[o_v..]` over `dt`.
-#[cube]
-fn integrate_pos(mi: &Array<i32>, d: &mut Array<f32>, h: usize, o_qpos: usize, o_v: usize, dt: f32) {
-    let njnt = hv(mi, h, H_NJNT);
-    let a_jtype = hv(mi, h, H_JNT_TYPE);
-    let a_jqadr = hv(mi, h, H_JNT_QPOSADR);
-    let a_jdofadr = hv(mi, h, H_JNT_DOFADR);
-    for j in 0..njnt {
-        let qa = o_qpos + mi[a_jqadr + j] as usize;
-        let da = o_v + mi[a_jdofadr + j] as usize;
-        let t = mi[a_jtype + j];
-        if t == JNT_FREE {
-            for k in 0..3usize {
-                d[qa + k] += dt * d[da + k];
-            }
-            let w = ld3(d, da + 3);
-            quat_integrate(d, qa + 3, w, dt);
-        } else if t == JNT_BALL {
-            let w = ld3(d, da);
-            quat_integrate(d, qa, w, dt);
-        } else {
-            d[qa] += dt * d[da];
-        }
-    }
-}
-
-/// Semi-implicit Euler (`euler`): with dof damping (and eulerdamp and damper
-/// on) the velocity update solves `(M + h diag(damping)) a = qfrc_smooth`
-/// (factor in `qH`), else `a = qacc`; `qvel += h a`, positions with the new
-/// velocity, time.
-#[cube]
-pub fn euler(mi: &Array<i32>, mf: &Array<f32>, d: &mut Array<f32>, h: usize, b: usize) {
-    let nv = hv(mi, h, H_NV);
-    let nm = hv(mi, h, H_NM);
-    let dt = mf[hv(mi, h, H_OPT)];
-    let o_qvel = dadr(mi, h, b, D_QVEL);
-    let o_acc = dadr(mi, h, b, D_SCRATCH);
-    if mi[h + H_EULERDAMP] != 0 {
-        let o_qm = dadr(mi, h, b, D_QM);
-        let o_qh = dadr(mi, h, b, D_QH);
-        let o_hinv = dadr(mi, h, b, D_QHDIAGINV);
-        let a_madr = hv(mi, h, H_DOF_MADR);
-        let f_damp = hv(mi, h, H_DOF_DAMPING);
-        for k in 0..nm {
-            d[o_qh + k] = d[o_qm + k];
-        }
-        for i in 0..nv {
-            let at = o_qh + mi[a_madr + i] as usize;
-            d[at] += dt * mf[f_damp + i];
-        }
-        factor_ld(mi, d, h, o_qh, o_hinv);
-        let o_sm = dadr(mi, h, b, D_QFRC_SMOOTH);
-        let o_qc = dadr(mi, h, b, D_QFRC_CONSTRAINT);
-        for i in 0..nv {
-            d[o_acc + i] = d[o_sm + i] + d[o_qc + i];
-        }
-        solve_ld(mi, d, h, o_qh, o_hinv, o_acc);
-    } else {
-        let o_qacc = dadr(mi, h, b, D_QACC);
-        for i in 0..nv {
-            d[o_acc + i] = d[o_qacc + i];
-        }
-    }
-    for i in 0..nv {
-        d[o_qvel + i] += dt * d[o_acc + i];
-    }
-    integrate_pos(mi, d, h, dadr(mi, h, b, D_QPOS), o_qvel, dt);
-    let o_t = dadr(mi, h, b, D_TIME);
-    d[o_t] += dt;
 }
 
 /// `reset_data`: `qpos0`, zero velocity, controls, applied forces, `qacc`,

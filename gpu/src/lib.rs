@@ -13,6 +13,7 @@
 
 pub mod collide;
 pub mod constraint;
+pub mod integrate;
 pub mod kernel;
 pub mod layout;
 
