@@ -126,15 +126,15 @@ fn gpu_forward_writes_the_cpu_fields() {
 
 #[test]
 fn gpu_refusals_and_missing_devices_are_errors() {
-    // The ant with the RK4 integrator: the GPU backend's refusal, as an error.
+    // The ant with the PGS solver: the GPU backend's refusal, as an error.
     let mut scene = compose::compile_env("ant_reach_4").expect("compile");
-    scene.option.integrator = mxt_compiler::scene::Integrator::RK4;
-    let rk4 = tmp("ant_rk4.xml");
-    std::fs::write(&rk4, mjcf::write_mjcf(&scene)).expect("write");
-    let run = mxt().arg("step").arg(&rk4).args(["--steps", "1", "--sim", "gpu"]).output().expect("mxt runs");
+    scene.option.solver = mxt_compiler::scene::Solver::PGS;
+    let pgs = tmp("ant_pgs.xml");
+    std::fs::write(&pgs, mjcf::write_mjcf(&scene)).expect("write");
+    let run = mxt().arg("step").arg(&pgs).args(["--steps", "1", "--sim", "gpu"]).output().expect("mxt runs");
     let err = String::from_utf8_lossy(&run.stderr);
     assert_eq!(run.status.code(), Some(1), "{err}");
-    assert!(err.contains("error: gpu physics: model 'ant_reach_4' uses the RK4 integrator"), "{err}");
+    assert!(err.contains("error: gpu physics: model 'ant_reach_4' uses the PGS solver"), "{err}");
 
     // No Vulkan driver at all: GpuError::NoDevice's message and its hint.
     let run = mxt()

@@ -13,7 +13,7 @@
 
 use cubecl::prelude::*;
 
-use crate::integrate::euler;
+use crate::integrate::{integrate, rk_stage_end};
 use crate::layout::*;
 
 // ---- small value types -----------------------------------------------------
@@ -95,7 +95,7 @@ fn st4(a: &mut Array<f32>, i: usize, q: Q4) {
 }
 
 #[cube]
-fn ld6(a: &Array<f32>, i: usize) -> V6 {
+pub(crate) fn ld6(a: &Array<f32>, i: usize) -> V6 {
     V6 { a0: a[i], a1: a[i + 1], a2: a[i + 2], l0: a[i + 3], l1: a[i + 4], l2: a[i + 5] }
 }
 
@@ -135,7 +135,7 @@ pub(crate) fn cross3(a: V3, b: V3) -> V3 {
 }
 
 #[cube]
-fn add6(a: V6, b: V6) -> V6 {
+pub(crate) fn add6(a: V6, b: V6) -> V6 {
     V6 { a0: a.a0 + b.a0, a1: a.a1 + b.a1, a2: a.a2 + b.a2, l0: a.l0 + b.l0, l1: a.l1 + b.l1, l2: a.l2 + b.l2 }
 }
 
@@ -152,7 +152,7 @@ fn axpy6(acc: V6, c: V6, v: f32) -> V6 {
 }
 
 #[cube]
-fn dot6(a: V6, b: V6) -> f32 {
+pub(crate) fn dot6(a: V6, b: V6) -> f32 {
     a.a0 * b.a0 + a.a1 * b.a1 + a.a2 * b.a2 + a.l0 * b.l0 + a.l1 * b.l1 + a.l2 * b.l2
 }
 
@@ -306,7 +306,7 @@ pub(crate) fn quat_integrate(a: &mut Array<f32>, i: usize, vel: V3, scale: f32) 
 
 /// Spatial inertia (10 numbers at `a[i..]`) times motion vector.
 #[cube]
-fn mul_inert_vec(a: &Array<f32>, i: usize, v: V6) -> V6 {
+pub(crate) fn mul_inert_vec(a: &Array<f32>, i: usize, v: V6) -> V6 {
     V6 {
         a0: a[i] * v.a0 + a[i + 3] * v.a1 + a[i + 4] * v.a2 - a[i + 8] * v.l1 + a[i + 7] * v.l2,
         a1: a[i + 3] * v.a0 + a[i + 1] * v.a1 + a[i + 5] * v.a2 + a[i + 8] * v.l0 - a[i + 6] * v.l2,
@@ -332,7 +332,7 @@ fn cross_motion(v: V6, u: V6) -> V6 {
 
 /// Force cross product `v x* f`.
 #[cube]
-fn cross_force(v: V6, f: V6) -> V6 {
+pub(crate) fn cross_force(v: V6, f: V6) -> V6 {
     V6 {
         a0: -v.a2 * f.a1 + v.a1 * f.a2 - v.l2 * f.l1 + v.l1 * f.l2,
         a1: v.a2 * f.a0 - v.a0 * f.a2 + v.l2 * f.l0 - v.l0 * f.l2,
@@ -1257,21 +1257,34 @@ pub const CNT_REDO: usize = 2;
 pub const CNT_PENDING: usize = 3;
 
 /// Kernel modes: a step's first pass (controls, checks), its redo pass
-/// (worlds whose `qacc` was bad run `forward` again), a plain `forward`.
+/// (worlds whose `qacc` was bad run `forward` again), a plain `forward`,
+/// and the `forward` of RK4's stages 1, 2, 3 (RK4 worlds only; the others
+/// return at once).
 pub const MODE_STEP: u32 = 0;
 pub const MODE_REDO: u32 = 1;
 pub const MODE_FORWARD: u32 = 2;
+pub const MODE_RK1: u32 = 3;
+pub const MODE_RK2: u32 = 4;
+pub const MODE_RK3: u32 = 5;
 
-/// Whether world `w` takes part in a launch of `mode`.
+/// Whether world `w` (of the model whose header starts at `h`) takes part
+/// in a launch of `mode`.
 #[cube]
-fn runs(cnt: &Array<u32>, w: usize, mode: u32) -> bool {
-    mode != MODE_REDO || cnt[CNT * w + CNT_REDO] != 0
+fn runs(mi: &Array<i32>, cnt: &Array<u32>, h: usize, w: usize, mode: u32) -> bool {
+    let mut r = true;
+    if mode == MODE_REDO {
+        r = cnt[CNT * w + CNT_REDO] != 0;
+    } else if mode >= MODE_RK1 {
+        r = mi[h + H_INTEGRATOR] == INT_RK4;
+    }
+    r
 }
 
 /// The first part of a step of every world (one thread per world): in
 /// `MODE_STEP`, the controls of step `k` of a control sequence when
 /// `use_seq` is 1 (per-step length `seq_len`), `mj_checkPos` /
-/// `mj_checkVel`; then `forward` up to the start of the solve. `first`
+/// `mj_checkVel`; then `forward` up to the start of the solve (in the
+/// `MODE_RK*` passes, that alone, at the stage's state). `first`
 /// zeroes the call's counters. Instabilities go to `rec` (`cap` records of
 /// 4 numbers per world for the whole call).
 ///
@@ -1304,7 +1317,7 @@ pub fn pre_kernel(
             cnt[CNT * w + CNT_STEPS] = 0;
             cnt[CNT * w + CNT_REDO] = 0;
         }
-        if runs(cnt, w, mode) {
+        if runs(mi, cnt, h, w, mode) {
             if mode == MODE_STEP {
                 if use_seq != 0 {
                     let nu = hv(mi, h, H_NU);
@@ -1339,7 +1352,7 @@ pub fn solve_kernel(
         let h = wt[3 * w] as usize;
         let b = wt[3 * w + 1] as usize;
         let mut pending: u32 = 0;
-        if runs(cnt, w, mode) {
+        if runs(mi, cnt, h, w, mode) {
             crate::constraint::solver_iterate(mi, mf, d, h, b, n);
             if d[dadr(mi, h, b, D_NEFC) + N_DONE] == 0.0 {
                 pending = 1;
@@ -1352,9 +1365,11 @@ pub fn solve_kernel(
 /// The end of a step: `qfrc_constraint`; in `MODE_STEP` `mj_checkAcc`
 /// (a bad `qacc` resets the world, unless autoreset is off, and marks it to
 /// redo `forward` in the `MODE_REDO` pass, which then integrates); the warm
-/// start of the next solve; Euler. With `final_check` (on the call's last
-/// redo pass) the state left is checked as the next step would check it.
-/// In `MODE_FORWARD`, `qfrc_constraint` only.
+/// start of the next solve; the integrator (for RK4, its start: the
+/// `MODE_RK*` passes run its stages, and `MODE_RK3`'s post ends the step).
+/// With `final_check` (on the call's last pass) the state left is checked
+/// as the next step would check it. In `MODE_FORWARD`, `qfrc_constraint`
+/// only.
 #[cube(launch)]
 pub fn post_kernel(
     mi: &Array<i32>,
@@ -1373,26 +1388,37 @@ pub fn post_kernel(
         let h = wt[3 * w] as usize;
         let b = wt[3 * w + 1] as usize;
         let cap = cap as usize;
-        if runs(cnt, w, mode) {
+        if runs(mi, cnt, h, w, mode) {
             crate::constraint::solver_finish(mi, d, h, b);
-            let mut advance = mode != MODE_FORWARD;
-            if mode == MODE_STEP {
-                if check(mi, mf, d, rec, cnt, h, b, w, cap, FIELD_QACC) {
-                    cnt[CNT * w + CNT_REDO] = 1;
-                    advance = false;
+            let rk = mi[h + H_INTEGRATOR] == INT_RK4;
+            if mode >= MODE_RK1 {
+                rk_stage_end(mi, mf, d, h, b, (mode - MODE_RK1 + 1) as usize);
+                if mode == MODE_RK3 {
+                    cnt[CNT * w + CNT_STEPS] = cnt[CNT * w + CNT_STEPS] + 1;
                 }
             } else {
-                cnt[CNT * w + CNT_REDO] = 0;
-            }
-            if advance {
-                let nv = hv(mi, h, H_NV);
-                let o_qacc = dadr(mi, h, b, D_QACC);
-                let o_ws = dadr(mi, h, b, D_QACC_WARMSTART);
-                for i in 0..nv {
-                    d[o_ws + i] = d[o_qacc + i];
+                let mut advance = mode != MODE_FORWARD;
+                if mode == MODE_STEP {
+                    if check(mi, mf, d, rec, cnt, h, b, w, cap, FIELD_QACC) {
+                        cnt[CNT * w + CNT_REDO] = 1;
+                        advance = false;
+                    }
+                } else {
+                    cnt[CNT * w + CNT_REDO] = 0;
                 }
-                euler(mi, mf, d, h, b);
-                cnt[CNT * w + CNT_STEPS] = cnt[CNT * w + CNT_STEPS] + 1;
+                if advance {
+                    let nv = hv(mi, h, H_NV);
+                    let o_qacc = dadr(mi, h, b, D_QACC);
+                    let o_ws = dadr(mi, h, b, D_QACC_WARMSTART);
+                    for i in 0..nv {
+                        d[o_ws + i] = d[o_qacc + i];
+                    }
+                    integrate(mi, mf, d, h, b);
+                    // An RK4 step is complete after its third stage.
+                    if !rk {
+                        cnt[CNT * w + CNT_STEPS] = cnt[CNT * w + CNT_STEPS] + 1;
+                    }
+                }
             }
         }
         if final_check != 0 {

@@ -17,7 +17,7 @@
 //! slab and its control offset. One world's slab is contiguous because one
 //! thread steps one world from the first stage to the last.
 
-use mxt_scene::scene::{BiasType, GainType, JointType};
+use mxt_scene::scene::{BiasType, GainType, Integrator, JointType};
 use mxt_sim::model::disable;
 use mxt_sim::physics::Field;
 use mxt_sim::Model;
@@ -31,6 +31,10 @@ pub const GAIN_FIXED: i32 = 0;
 pub const GAIN_AFFINE: i32 = 1;
 pub const BIAS_NONE: i32 = 0;
 pub const BIAS_AFFINE: i32 = 1;
+// Integrator codes (`H_INTEGRATOR`); `implicit` is refused.
+pub const INT_EULER: i32 = 0;
+pub const INT_IMPLICITFAST: i32 = 1;
+pub const INT_RK4: i32 = 2;
 
 // Field codes of instability records.
 pub const FIELD_QPOS: u32 = 0;
@@ -127,9 +131,16 @@ pub const H_COL: usize = 52;
 /// Offset in `mi` of the model's constraint block (`constraint::K_*`,
 /// relative to it): limits, friction loss, solver options.
 pub const H_CON: usize = 53;
+/// `INT_*` code of the model's integrator.
+pub const H_INTEGRATOR: usize = 54;
+/// Number of standalone free bodies (`Model::free_standalone`), whose
+/// gyroscopic forces implicitfast treats implicitly.
+pub const H_NFREE: usize = 55;
+/// Their body ids (offset in `mi`).
+pub const H_FREE_STANDALONE: usize = 56;
 
 // ---- header: Data arrays (offsets inside a world's slab) ----
-pub const D_FIRST: usize = 54;
+pub const D_FIRST: usize = 57;
 pub const D_TIME: usize = D_FIRST;
 pub const D_QPOS: usize = D_FIRST + 1;
 pub const D_QVEL: usize = D_FIRST + 2;
@@ -187,8 +198,27 @@ pub const D_QFRC_CONSTRAINT: usize = D_FIRST + 45;
 pub const D_SOLVER: usize = D_FIRST + 46;
 /// A contact's point Jacobian difference (6 x nv).
 pub const D_CONS_JAC: usize = D_FIRST + 47;
+/// implicitfast's `qDeriv` (`nM`, `qM`'s layout; empty under other integrators).
+pub const D_QDERIV: usize = D_FIRST + 48;
+/// implicitfast's dense system of one standalone free body: the 6 x 6
+/// matrix row-major, then the right-hand side (empty without such bodies
+/// or under other integrators).
+pub const D_FREE_BLOCK: usize = D_FIRST + 49;
+/// RK4's state during a step ([`rk_len`]; empty under other integrators).
+pub const D_RK: usize = D_FIRST + 50;
 /// Number of `Data` arrays in a slab.
-pub const NDATA: usize = 48;
+pub const NDATA: usize = 51;
+
+/// Length of [`D_FREE_BLOCK`] when used.
+pub const FREE_BLOCK_LEN: usize = 42;
+
+/// RK4's arrays inside [`D_RK`], in this order: the step's start time
+/// (1), `rk_qpos` (nq), `rk_qvel` (nv), the stage velocities `rk_vel` and
+/// accelerations `rk_acc` (4 nv each), the combined increments `rk_dvel`
+/// and `rk_dacc` (nv each), as the CPU's `Data::rk_*`.
+pub fn rk_len(nq: usize, nv: usize) -> usize {
+    1 + nq + 11 * nv
+}
 
 // ---- one constraint row in a slab's `efc` array (MuJoCo's `efc_*`) ----
 pub const E_TYPE: usize = 0;
@@ -267,6 +297,8 @@ pub const HEADER_LEN: usize = D_FIRST + NDATA;
 /// for model `m`.
 pub fn data_fields(m: &Model) -> [(&'static str, usize); NDATA] {
     let (nq, nv, nu, nb, nj, nm, nmo) = (m.nq, m.nv, m.nu, m.nbody, m.njnt, m.nM, m.nmocap);
+    // The integrators' arrays only where the model's integrator uses them.
+    let implicitfast = m.opt.integrator == Integrator::ImplicitFast;
     [
         ("time", 1),
         ("qpos", nq),
@@ -316,7 +348,20 @@ pub fn data_fields(m: &Model) -> [(&'static str, usize); NDATA] {
         ("qfrc_constraint", nv),
         ("solver", S_H * nv + nv * nv + CONE_SCRATCH),
         ("cons_jac", 6 * nv),
+        ("qDeriv", if implicitfast { nm } else { 0 }),
+        ("free_block", if implicitfast && !m.free_standalone.is_empty() { FREE_BLOCK_LEN } else { 0 }),
+        ("rk", if m.opt.integrator == Integrator::RK4 { rk_len(nq, nv) } else { 0 }),
     ]
+}
+
+/// The `INT_*` code of `m`'s integrator; `None` for one the device does not have.
+pub fn integrator_code(m: &Model) -> Option<i32> {
+    match m.opt.integrator {
+        Integrator::Euler => Some(INT_EULER),
+        Integrator::ImplicitFast => Some(INT_IMPLICITFAST),
+        Integrator::RK4 => Some(INT_RK4),
+        Integrator::Implicit => None,
+    }
 }
 
 /// Index of a [`Field`]'s array in [`data_fields`].
@@ -444,6 +489,10 @@ impl Store {
         hd[H_NEFCMAX] = m.nefc_max as i32;
         hd[H_COL] = crate::collide::push_block(self, m);
         hd[H_CON] = crate::constraint::push_block(self, m);
+        // `unsupported` refused the integrators without a code.
+        hd[H_INTEGRATOR] = integrator_code(m).unwrap_or(INT_EULER);
+        hd[H_NFREE] = m.free_standalone.len() as i32;
+        hd[H_FREE_STANDALONE] = self.ints(u(&m.free_standalone));
 
         let mut data_offsets = [0usize; NDATA];
         let mut at = 0;

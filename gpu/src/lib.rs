@@ -3,13 +3,15 @@
 //! [`GpuPhysics`] implements [`mxt_sim::physics::Physics`] with CubeCL
 //! kernels (the wgpu runtime by default: Vulkan, or Mesa's lavapipe on a
 //! machine without a GPU; CubeCL's CUDA runtime behind the `cuda` feature).
-//! Milestone 1 simulates the *smooth* dynamics of constraint-free models
-//! stage for stage as `mxt-sim` does (kinematics, com_pos, crb, factor_m,
-//! transmission, com_vel, passive, rne, actuation, fwd_acceleration, Euler),
-//! in f32, one GPU thread per world, for batches whose worlds may be of
-//! different models. Models it cannot simulate yet (contacts, joint limits,
-//! friction loss, integrators other than Euler) are refused when the batch
-//! is built. See `docs/gpu.md`.
+//! It runs MuJoCo's whole step stage for stage as `mxt-sim` does: `forward`
+//! (kinematics, com_pos, crb, factor_m, collision, constraint rows,
+//! transmission, com_vel, passive, rne, actuation, fwd_acceleration, the
+//! Newton or CG solve) and the Euler, implicitfast or RK4 integrator (RK4's
+//! three later stages are `forward` passes of their own), in f32, one GPU
+//! thread per world, for batches whose worlds may be of different models
+//! and integrators. Models it cannot simulate (the PGS solver, the
+//! `implicit` integrator, geom pairs without a device collider, ...) are
+//! refused when the batch is built ([`unsupported`]). See `docs/gpu.md`.
 
 pub mod collide;
 pub mod constraint;
@@ -69,8 +71,11 @@ pub fn unsupported(m: &Model) -> Option<String> {
     if let Some(what) = constraint::unsupported(m) {
         return Some(what);
     }
-    if m.opt.integrator != Integrator::Euler {
-        return Some(format!("the {:?} integrator (only Euler is on the GPU yet)", m.opt.integrator));
+    if layout::integrator_code(m).is_none() {
+        return Some(format!(
+            "the {:?} integrator (Euler, implicitfast and RK4 are on the GPU; mxt-sim does not have implicit either)",
+            m.opt.integrator
+        ));
     }
     for i in 0..m.nu {
         if m.actuator_trntype[i] != TrnType::Joint || m.actuator_momentnum[i] != 1 {
@@ -141,6 +146,9 @@ pub struct GpuPhysics<R: Runtime = WgpuRuntime> {
     /// Solver iterations per launch of the solve kernel (all by default;
     /// a few on devices that bound a launch's loops, see `docs/gpu.md`).
     solver_chunk: u32,
+    /// Whether a world uses RK4: each step then launches RK4's three stage
+    /// passes (the other worlds idle in them).
+    rk4: bool,
     /// Why the device's state is no longer trusted, once it is not.
     fault: Option<String>,
     found: Vec<Vec<Instability>>,
@@ -321,6 +329,7 @@ impl<R: Runtime> GpuPhysics<R> {
             at += slots[s].slab_len;
         }
         let nworld = models.len();
+        let rk4 = models.iter().any(|m| m.opt.integrator == Integrator::RK4);
         let gather = Field::ALL
             .iter()
             .map(|&f| {
@@ -357,6 +366,7 @@ impl<R: Runtime> GpuPhysics<R> {
             rec,
             cnt,
             solver_chunk: u32::MAX,
+            rk4,
             fault: None,
             found: vec![Vec::new(); nworld],
             warnings: Vec::new(),
@@ -583,8 +593,10 @@ impl<R: Runtime> GpuPhysics<R> {
     }
 
     /// Runs `n` steps (per step: the first pass, the redo pass of worlds
-    /// whose `qacc` was bad) with controls from `seq` (uploaded) when given,
-    /// and collects the instabilities (one read-back per call).
+    /// whose `qacc` was bad, then, when a world uses RK4, the `forward`
+    /// passes of its three later stages) with controls from `seq`
+    /// (uploaded) when given, and collects the instabilities (one
+    /// read-back per call).
     fn run(&mut self, n: usize, seq: Option<&Buf>) -> &[Instability] {
         for f in &mut self.found {
             f.clear();
@@ -605,7 +617,14 @@ impl<R: Runtime> GpuPhysics<R> {
             self.launch_post(kernel::MODE_STEP, false);
             self.launch_pre(seq, k, kernel::MODE_REDO, false);
             self.launch_solve(kernel::MODE_REDO);
-            self.launch_post(kernel::MODE_REDO, k + 1 == n);
+            self.launch_post(kernel::MODE_REDO, k + 1 == n && !self.rk4);
+            if self.rk4 {
+                for mode in [kernel::MODE_RK1, kernel::MODE_RK2, kernel::MODE_RK3] {
+                    self.launch_pre(seq, k, mode, false);
+                    self.launch_solve(mode);
+                    self.launch_post(mode, k + 1 == n && mode == kernel::MODE_RK3);
+                }
+            }
         }
         let counts = self.counts();
         // A device that stops long loops (lavapipe ends a shader's loops
@@ -827,4 +846,4 @@ impl<R: Runtime> Physics for GpuPhysics<R> {
 }
 
 #[allow(dead_code)]
-const _: () = assert!(NDATA == 48);
+const _: () = assert!(NDATA == 51);

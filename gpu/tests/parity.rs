@@ -275,7 +275,7 @@ fn bad_states_are_reported_and_reset() {
 }
 
 #[test]
-fn pgs_and_other_integrators_are_refused() {
+fn pgs_and_the_implicit_integrator_are_refused() {
     let scene = compile_env("ant_reach_4").expect("compile");
     let m = Model::from_scene(&scene).expect("model");
     // The whole catalogue model, contacts and limits, is on the GPU.
@@ -290,10 +290,16 @@ fn pgs_and_other_integrators_are_refused() {
     let err = GpuPhysics::from_models(vec![Arc::new(limits)]).err().expect("refused");
     assert!(err.to_string().contains("PGS"), "{err}");
 
-    let mut rk = m;
-    rk.opt.disableflags |= disable::CONSTRAINT;
-    rk.opt.integrator = mxt_scene::scene::Integrator::RK4;
-    let err = GpuPhysics::from_models(vec![Arc::new(rk)]).err().expect("refused");
-    assert!(err.to_string().contains("RK4"), "{err}");
+    // implicitfast and RK4 are on the GPU (tests/integrators.rs); implicit,
+    // which mxt-sim does not have either, is not.
+    let mut other = m;
+    other.opt.disableflags |= disable::CONSTRAINT;
+    for integrator in [mxt_scene::scene::Integrator::ImplicitFast, mxt_scene::scene::Integrator::RK4] {
+        other.opt.integrator = integrator;
+        assert!(GpuPhysics::from_models(vec![Arc::new(other.clone())]).is_ok(), "{integrator:?}");
+    }
+    other.opt.integrator = mxt_scene::scene::Integrator::Implicit;
+    let err = GpuPhysics::from_models(vec![Arc::new(other)]).err().expect("refused");
+    assert!(err.to_string().contains("Implicit integrator"), "{err}");
     assert!(matches!(GpuPhysics::from_models(vec![]), Err(GpuError::Empty)));
 }
