@@ -284,7 +284,7 @@ fn d_max_follows_the_distribution_mean_except_where_the_paper_says_otherwise() {
     use crate::task::Sampler;
     let tasks = TaskSet::load().unwrap();
     // (family, kind, goal slot) where the paper's number differs from the mean of the bounds.
-    let exceptions = [("reach", "centipede", 0, 3.0), ("reach_handsup", "claw", 0, 1.4)];
+    let exceptions = [("reach_handsup", "claw", 0, 1.4)];
     for fam in &tasks.families {
         for v in &fam.variants {
             for (slot, g) in v.goals.iter().enumerate() {

@@ -126,6 +126,41 @@ fn reach_targets_every_foot() {
     assert!(task.objects.is_empty());
 }
 
+/// Fidelity (docs/fidelity.md): centipede_reach's goals lie around the paper's d_max 3.0, not at the
+/// released code's 5.0-6.0, which stays centipede_reach_hard's (d_max 5.5); the two annuli do not
+/// overlap, so centipede_reach_hard is a task the in-distribution data never shows.
+#[test]
+fn centipede_reach_is_nearer_than_reach_hard() {
+    let annulus = |name: &str| {
+        let s = compile_env(name).unwrap();
+        let g = s.task.as_ref().unwrap().goals[0].clone();
+        let Some(Sampler::Annulus { r_min, r_max, z }) = g.sampler else { panic!("{name}: {:?}", g.sampler) };
+        assert_eq!(z, 0.0);
+        assert_eq!(s.bodies[s.body_index("Ball").unwrap()].pos, [0.5 * (r_min + r_max), 0.0, 0.0], "{name}");
+        (r_min, r_max, g.d_min, g.d_max)
+    };
+    assert_eq!(annulus("centipede_reach_3"), (2.5, 3.5, 0.1, 3.0));
+    assert_eq!(annulus("centipede_reach_7_b_4_2"), (2.5, 3.5, 0.1, 3.0));
+    assert_eq!(annulus("centipede_reach_hard_3"), (5.0, 6.0, 0.1, 5.5));
+    let (reach, hard) = (annulus("centipede_reach_5"), annulus("centipede_reach_hard_5"));
+    assert!(hard.0 > reach.1, "reach_hard's nearest goal must lie beyond reach's farthest");
+}
+
+/// Fidelity decisions kept against the released code (docs/fidelity.md): centipede_push succeeds
+/// at the paper's d_min 1.5 (the code: 1.0), claw_reach_handsup keeps the code's ball annulus with
+/// the paper's d_max 1.4.
+#[test]
+fn kept_paper_thresholds() {
+    let s = compile_env("centipede_push_4").unwrap();
+    let t = s.task.as_ref().unwrap();
+    assert_eq!((t.goals[0].d_min, t.goals[0].d_max, t.success_bonus), (1.5, 3.75, 20.0));
+    assert_eq!(s.bodies[s.body_index("Target").unwrap()].geoms[0].size[0], 1.0);
+    let s = compile_env("claw_reach_handsup_4").unwrap();
+    let t = s.task.as_ref().unwrap();
+    assert!(matches!(t.goals[0].sampler, Some(Sampler::Annulus { r_min, r_max, .. }) if (r_min, r_max) == (1.25, 1.75)));
+    assert_eq!((t.goals[0].d_max, t.goals[1].d_max), (1.4, 0.625));
+}
+
 #[test]
 fn touch_ball_is_a_free_object_and_the_root_is_the_target() {
     let agent = hand_agent(1.0);
