@@ -8,12 +8,17 @@
 //! last state); an environment's value is the mean over its episodes; a
 //! division's is the mean over its environments (each weighs the same).
 //! Values are not clipped (the paper's range [0, 1] is a typical range, not a bound).
+//!
+//! The goals are a fixed set per environment and seed: episode k of
+//! environment E plays goal k of E's set, drawn from [`goal_seed`]`(seed,
+//! E, k)`, so every policy, division and batch layout sees the same goals
+//! (docs/fidelity.md "Goals").
 
 use rayon::prelude::*;
 
 use mxt_compiler::{Error, Result};
 
-use super::{episode_seed, Env, Instability};
+use super::{goal_seed, Env, Instability};
 
 /// A policy over several environments at once: one action (ctrl order) per environment.
 pub type BatchPolicy<'a> = dyn FnMut(&[&Env]) -> Result<Vec<Vec<f64>>> + 'a;
@@ -98,7 +103,7 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
 
 /// Runs `episodes` episodes of every environment with `policy` (called with
 /// the environment after each observation; it returns the action in ctrl
-/// order). Episode k of environment i starts from `episode_seed(seed, i, k)`.
+/// order). Episode k of environment E plays goal k of its set (`goal_seed(seed, E, k)`).
 pub fn evaluate(envs: &mut [Env], policy: &mut dyn FnMut(&Env) -> Vec<f64>, episodes: usize, seed: u64) -> Result<Vec<EnvEval>> {
     let mut batched = |active: &[&Env]| -> Result<Vec<Vec<f64>>> { Ok(active.iter().map(|e| policy(e)).collect()) };
     evaluate_batched(envs, &mut batched, episodes, seed, &mut |_| {})
@@ -116,6 +121,20 @@ pub fn evaluate_batched(
     seed: u64,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Vec<EnvEval>> {
+    let names: Vec<String> = envs.iter().map(|e| e.name().to_string()).collect();
+    evaluate_batched_seeded(envs, policy, episodes, &|i, k| goal_seed(seed, &names[i], k), progress)
+}
+
+/// [`evaluate_batched`] with the reset seed of episode `k` of environment
+/// `i` given by `seeds(i, k)` (e.g. copies of one environment splitting its
+/// goal set).
+pub fn evaluate_batched_seeded(
+    envs: &mut [Env],
+    policy: &mut BatchPolicy<'_>,
+    episodes: usize,
+    seeds: &(dyn Fn(usize, u64) -> u64 + Sync),
+    progress: &mut dyn FnMut(usize),
+) -> Result<Vec<EnvEval>> {
     let n = envs.len();
     let mut results: Vec<EnvEval> =
         envs.iter().map(|e| EnvEval { env: e.name().to_string(), episodes: Vec::with_capacity(episodes) }).collect();
@@ -123,7 +142,7 @@ pub fn evaluate_batched(
         return Ok(results);
     }
     for (i, e) in envs.iter_mut().enumerate() {
-        e.reset(episode_seed(seed, i, 0));
+        e.reset(seeds(i, 0));
     }
     let mut active: Vec<usize> = (0..n).collect();
     while !active.is_empty() {
@@ -164,7 +183,7 @@ pub fn evaluate_batched(
                 });
                 let k = res.episodes.len();
                 if k < episodes {
-                    env.reset(episode_seed(seed, *i, k as u64));
+                    env.reset(seeds(*i, k as u64));
                     Ok((true, false))
                 } else {
                     Ok((true, true))

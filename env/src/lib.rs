@@ -16,7 +16,7 @@ pub mod bench;
 pub mod eval;
 mod vec;
 
-pub use vec::{episode_seed, BatchObs, EpisodeEnd, VecEnv};
+pub use vec::{episode_seed, goal_seed, BatchObs, EpisodeEnd, VecEnv};
 
 use std::sync::Arc;
 

@@ -27,13 +27,27 @@ const START_FIELDS: [Field; 4] = [Field::Qpos, Field::Qvel, Field::MocapPos, Fie
 
 /// The reset seed of episode `episode` of environment `index` under `seed`.
 pub fn episode_seed(seed: u64, index: usize, episode: u64) -> u64 {
+    mixed_seed(seed, index as u64, episode)
+}
+
+/// The seed of goal `goal` of environment `env`'s evaluation goal set
+/// under `seed`: a function of the name, so an environment is evaluated on
+/// the same goals whatever division it is in, at whatever position, and on
+/// however many copies (docs/env.md "Evaluation", docs/fidelity.md).
+pub fn goal_seed(seed: u64, env: &str, goal: u64) -> u64 {
+    // FNV-1a: stable across platforms and releases, unlike std's hasher.
+    let name = env.bytes().fold(0xCBF2_9CE4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3));
+    mixed_seed(seed, name, goal)
+}
+
+fn mixed_seed(seed: u64, stream: u64, k: u64) -> u64 {
     let mix = |mut z: u64| {
         z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^ (z >> 31)
     };
-    mix(mix(mix(seed) ^ index as u64) ^ episode)
+    mix(mix(mix(seed) ^ stream) ^ k)
 }
 
 /// How an episode ended, recorded when a [`VecEnv`] auto-resets.
@@ -78,6 +92,8 @@ pub struct VecEnv {
     envs: Vec<EnvTask>,
     physics: Box<dyn Physics>,
     seed: u64,
+    /// Every episode of environment `i` replays its episode-0 start.
+    fixed_goals: bool,
     frame_skip: u32,
     episodes: Vec<u64>,
     steps: Vec<Step>,
@@ -162,6 +178,7 @@ impl VecEnv {
             envs,
             physics,
             seed,
+            fixed_goals: false,
             frame_skip,
             episodes: vec![0; n],
             steps: vec![Step { reward: 0.0, terminated: false, truncated: false, success: false, instability: None }; n],
@@ -180,6 +197,20 @@ impl VecEnv {
         Ok(v)
     }
 
+    /// With `fixed`, every episode of environment `i` starts from the same
+    /// draw, that of its episode 0 (`episode_seed(seed, i, 0)`): the
+    /// original's goal protocol, where Brax's auto-reset restores an
+    /// environment slot's first state, so a batch of n environments sees n
+    /// goals in all (facts 11, 15.5). Off (the default), every episode draws
+    /// anew. Takes effect at the next reset of each environment.
+    pub fn set_fixed_goals(&mut self, fixed: bool) {
+        self.fixed_goals = fixed;
+    }
+
+    pub fn fixed_goals(&self) -> bool {
+        self.fixed_goals
+    }
+
     /// Restarts every environment at episode 0 of its seed sequence.
     pub fn reset(&mut self) {
         self.episodes.fill(0);
@@ -195,12 +226,13 @@ impl VecEnv {
         if self.to_reset.is_empty() {
             return;
         }
-        let seed = self.seed;
+        let (seed, fixed) = (self.seed, self.fixed_goals);
         for s in &mut self.start {
             s.clear();
         }
         for &i in &self.to_reset {
-            let st = self.envs[i].begin_episode(episode_seed(seed, i, self.episodes[i]));
+            let episode = if fixed { 0 } else { self.episodes[i] };
+            let st = self.envs[i].begin_episode(episode_seed(seed, i, episode));
             for (buf, part) in self.start.iter_mut().zip([&st.qpos, &st.qvel, &st.mocap_pos, &st.mocap_quat]) {
                 buf.extend_from_slice(part);
             }

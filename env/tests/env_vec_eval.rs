@@ -5,7 +5,7 @@
 use mxt_compiler::compose::compile_env;
 use mxt_compiler::scene::Scene;
 use mxt_env::eval::{self, DivisionEval};
-use mxt_env::{episode_seed, Env, EnvConfig, VecEnv};
+use mxt_env::{episode_seed, goal_seed, Env, EnvConfig, VecEnv};
 use mxt_sim::physics::Field;
 use mxt_sim::rng::Rng;
 
@@ -87,6 +87,46 @@ fn vec_env_matches_single_envs_and_auto_resets_with_the_next_seed() {
     assert!(v.step(&[vec![0.0; 3]]).unwrap_err().to_string().contains("environments"));
 }
 
+/// The original's goal protocol (docs/fidelity.md): with fixed goals every auto-reset replays the
+/// environment's first start, so n environments see n goals; by default each episode draws anew.
+#[test]
+fn fixed_goals_replay_each_environments_first_start() {
+    let s: Vec<Scene> = ["ant_reach_3", "claw_push_2"].iter().map(|n| compile_env(n).unwrap()).collect();
+    let starts = |fixed: bool| {
+        let mut v = VecEnv::new(&s, &EnvConfig::default(), 9).unwrap();
+        v.set_fixed_goals(fixed);
+        assert_eq!(v.fixed_goals(), fixed);
+        for e in v.envs_mut() {
+            e.set_episode_length(3);
+        }
+        v.reset();
+        let mut firsts: Vec<Vec<Vec<f64>>> = (0..v.len()).map(|i| vec![v.obs(i).to_vec()]).collect();
+        let mut seeds = vec![Vec::new(); v.len()];
+        for _ in 0..9 {
+            let actions: Vec<Vec<f64>> = v.envs().iter().map(|e| vec![0.3; e.action_dim()]).collect();
+            v.step(&actions).unwrap();
+            for i in 0..v.len() {
+                if let Some(end) = &v.ended()[i] {
+                    seeds[i].push(end.seed);
+                    firsts[i].push(v.obs(i).to_vec());
+                }
+            }
+        }
+        (firsts, seeds)
+    };
+    let (fixed, fixed_seeds) = starts(true);
+    let (drawn, drawn_seeds) = starts(false);
+    for i in 0..s.len() {
+        assert_eq!(fixed[i].len(), 4, "three episodes ended and a fourth began");
+        assert!(fixed[i].iter().all(|o| *o == fixed[i][0]), "env {i}: a fixed-goal episode started elsewhere");
+        assert!(fixed_seeds[i].iter().all(|&x| x == episode_seed(9, i, 0)));
+        // Episode 0 is the same draw either way; later ones differ when redrawn.
+        assert_eq!(drawn[i][0], fixed[i][0]);
+        assert!(drawn[i][1..].iter().all(|o| *o != drawn[i][0]), "env {i}: a redrawn episode repeated the first start");
+        assert_eq!(drawn_seeds[i], (0..3).map(|k| episode_seed(9, i, k)).collect::<Vec<_>>());
+    }
+}
+
 #[test]
 fn batched_observations_are_padded_with_masks() {
     let s = scenes();
@@ -138,7 +178,7 @@ fn normalized_final_distance_equals_a_hand_computation() {
         e.set_episode_length(12);
         let mut sum = 0.0;
         for k in 0..2 {
-            e.reset(episode_seed(9, i, k));
+            e.reset(goal_seed(9, name, k));
             loop {
                 let a: Vec<f64> = (0..e.action_dim()).map(|j| ((e.steps() + j as u32) as f64).sin()).collect();
                 e.step(&a).unwrap();
@@ -183,4 +223,27 @@ fn normalized_final_distance_equals_a_hand_computation() {
     let again = eval::evaluate_batched(&mut envs, &mut batched, 2, 9, &mut |k| counted += k).unwrap();
     assert_eq!(again, res);
     assert_eq!(counted, 6);
+}
+
+/// The evaluation protocol (docs/fidelity.md "Goals"): an environment's goals are a fixed set of its
+/// name and the seed, the same alone or at any position of a division, and different per name.
+#[test]
+fn evaluation_goals_are_a_fixed_set_per_environment() {
+    let env = |n: &str| {
+        let mut e = Env::new(&compile_env(n).unwrap(), &EnvConfig::default()).unwrap();
+        e.set_episode_length(2);
+        e
+    };
+    let mut zero = |e: &Env| vec![0.0; e.action_dim()];
+    let alone = eval::evaluate(&mut [env("ant_reach_3")], &mut zero, 3, 4).unwrap();
+    let mut mixed = [env("claw_reach_2"), env("ant_touch_2"), env("ant_reach_3")];
+    let among = eval::evaluate(&mut mixed, &mut zero, 3, 4).unwrap();
+    assert_eq!(among[2], alone[0], "ant_reach_3 saw other goals as the third environment of a list");
+    let seeds: Vec<u64> = alone[0].episodes.iter().map(|e| e.seed).collect();
+    assert_eq!(seeds, (0..3).map(|k| goal_seed(4, "ant_reach_3", k)).collect::<Vec<_>>());
+    assert_ne!(goal_seed(4, "ant_reach_3", 0), goal_seed(4, "ant_reach_4", 0));
+    assert_ne!(goal_seed(4, "ant_reach_3", 0), goal_seed(5, "ant_reach_3", 0));
+    // The draws of the set are the episodes' starts: distinct goals.
+    let finals: Vec<f64> = alone[0].episodes.iter().map(|e| e.final_distances[0]).collect();
+    assert!(finals[0] != finals[1] && finals[1] != finals[2], "{finals:?}");
 }

@@ -13,7 +13,8 @@ use mxt_policy::ppo::Expert;
 use mxt_policy::{Cpu, CpuTrain};
 
 use super::expert::expert_env_config;
-use mxt_env::eval::{evaluate_batched, EnvEval};
+use mxt_env::eval::{evaluate_batched_seeded, EnvEval};
+use mxt_env::goal_seed;
 use mxt_env::{Env, EnvConfig};
 use mxt_sim::rng::Rng;
 
@@ -28,10 +29,11 @@ fn copies(episodes: usize) -> usize {
 /// A batch policy: one action vector per environment.
 pub type BatchPolicy<'a> = dyn FnMut(&[&Env]) -> mxt_compiler::Result<Vec<Vec<f64>>> + 'a;
 
-/// `episodes` episodes of every environment of `envs` under `policy`.
-/// Environment `i` runs on `c` copies (`c` divides `episodes`); copy `j`
-/// plays its episodes `k` from `episode_seed(seed, i * c + j, k)`; the
-/// result lists them round by round. Deterministic for a deterministic policy.
+/// `episodes` episodes of every environment of `envs` under `policy`: goals
+/// 0 to `episodes - 1` of each environment's evaluation goal set
+/// (`mxt_env::goal_seed`), whatever the copies. Environment `i` runs on `c`
+/// copies (`c` divides `episodes`); copy `j` plays goals `j, j + c, ...`;
+/// the result lists them in goal order. Deterministic for a deterministic policy.
 pub fn evaluate_envs(
     envs: &[Env],
     episodes: usize,
@@ -41,7 +43,9 @@ pub fn evaluate_envs(
 ) -> anyhow::Result<Vec<EnvEval>> {
     let c = copies(episodes);
     let mut all: Vec<Env> = envs.iter().flat_map(|e| std::iter::repeat_n(e.clone(), c)).collect();
-    let results = evaluate_batched(&mut all, policy, episodes / c, seed, progress)?;
+    let names: Vec<&str> = envs.iter().map(|e| e.name()).collect();
+    let seeds = |w: usize, k: u64| goal_seed(seed, names[w / c], k * c as u64 + (w % c) as u64);
+    let results = evaluate_batched_seeded(&mut all, policy, episodes / c, &seeds, progress)?;
     Ok(envs
         .iter()
         .enumerate()
@@ -158,7 +162,21 @@ impl Policy {
 
 #[cfg(test)]
 mod tests {
-    use super::copies;
+    use super::{copies, evaluate_envs};
+    use mxt_env::{Env, EnvConfig};
+
+    /// However many copies play an environment's episodes, they are goals 0..K of its set.
+    #[test]
+    fn copies_play_the_environments_goal_set_in_order() {
+        let mut env = Env::new(&mxt_compiler::compose::compile_env("ant_reach_3").unwrap(), &EnvConfig::default()).unwrap();
+        env.set_episode_length(2);
+        let mut zero = |v: &[&Env]| -> mxt_compiler::Result<Vec<Vec<f64>>> { Ok(v.iter().map(|e| vec![0.0; e.action_dim()]).collect()) };
+        let split = evaluate_envs(std::slice::from_ref(&env), 6, 3, &mut zero, &mut |_| {}).unwrap();
+        assert_eq!(copies(6), 6);
+        let mut one = [env];
+        let direct = mxt_env::eval::evaluate_batched(&mut one, &mut zero, 6, 3, &mut |_| {}).unwrap();
+        assert_eq!(split, direct);
+    }
 
     #[test]
     fn copies_divide_the_episodes() {
