@@ -299,3 +299,49 @@ fn policy_file_acts_like_its_checkpoint() {
     assert!(err.contains("cut.mxtexp") && err.contains("payload"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Fidelity (docs/fidelity.md): both presets build the original's networks (`ppo_mlp.py`: policy
+/// and value MLPs of 256, 256 with ReLU), not Brax's default 4 x 32 / 5 x 256 swish.
+#[test]
+fn presets_use_the_originals_networks() {
+    use mxt_policy::ppo::Activation;
+    for c in [PpoConfig::brax(), PpoConfig::cpu()] {
+        assert_eq!(
+            (c.policy_hidden.as_slice(), c.value_hidden.as_slice(), c.activation),
+            (&[256, 256][..], &[256, 256][..], Activation::Relu)
+        );
+        assert!(!c.fixed_goals, "goals are redrawn by default");
+    }
+    // A checkpoint config written before the fields existed was trained with swish and redrawn goals.
+    let mut old = serde_json::to_value(PpoConfig::cpu()).unwrap();
+    old.as_object_mut().unwrap().remove("activation");
+    old.as_object_mut().unwrap().remove("fixed_goals");
+    let old: PpoConfig = serde_json::from_value(old).unwrap();
+    assert_eq!((old.activation, old.fixed_goals), (Activation::Swish, false));
+}
+
+/// The experts kept in docs/experts/ were trained with swish networks and keep acting as such.
+#[test]
+fn kept_expert_files_load_with_their_activation() {
+    use mxt_policy::ppo::Activation;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/experts/ant_touch_4/policy.mxtexp");
+    let expert = load_expert::<CpuTrain>(&path, &Default::default()).unwrap();
+    assert_eq!(expert.policy.activation, Activation::Swish);
+    assert_eq!(expert.policy.layers.len(), 5, "4 x 32 hidden layers and the output");
+}
+
+/// With fixed goals every re-reset of the training batch uses the first seed, so the whole run
+/// sees `num_envs` goals, as the original's; otherwise each checkpoint period draws new ones.
+#[test]
+fn fixed_goals_keep_the_reset_seed() {
+    let dev = Default::default();
+    let learner = |fixed: bool| {
+        let mut c = toy_config(4);
+        c.fixed_goals = fixed;
+        Ppo::<CpuTrain>::new(c, 4, 2, serde_json::json!("toy"), &dev).unwrap()
+    };
+    let (fixed, drawn) = (learner(true), learner(false));
+    assert_eq!(fixed.reset_seed(0), fixed.reset_seed(40));
+    assert_eq!(fixed.reset_seed(0), drawn.reset_seed(0));
+    assert_ne!(drawn.reset_seed(0), drawn.reset_seed(40));
+}

@@ -73,6 +73,21 @@ pub struct Args {
     /// Standardize advantages per minibatch (newer Brax's default; off in the original).
     #[arg(long)]
     pub normalize_advantage: bool,
+    /// Policy MLP hidden sizes, comma-separated (the original's 256,256).
+    #[arg(long, value_delimiter = ',')]
+    pub policy_hidden: Option<Vec<usize>>,
+    /// Value MLP hidden sizes, comma-separated (the original's 256,256).
+    #[arg(long, value_delimiter = ',')]
+    pub value_hidden: Option<Vec<usize>>,
+    /// Activation of both MLPs: relu (the original's) or swish (Brax's default,
+    /// that of the experts in docs/experts/).
+    #[arg(long)]
+    pub activation: Option<String>,
+    /// Every training environment keeps the goal of its first episode for
+    /// the whole run, as the original (facts 15.5); default: a new goal at
+    /// every reset.
+    #[arg(long)]
+    pub fixed_goals: bool,
     /// Checkpoint (and environment re-reset) every N updates.
     #[arg(long)]
     pub checkpoint_every: Option<u64>,
@@ -120,6 +135,10 @@ fn config(args: &Args) -> anyhow::Result<PpoConfig> {
         normalize_advantage: args.normalize_advantage,
         entropy_cost: args.entropy_cost,
         discount: args.discount,
+        policy_hidden: args.policy_hidden.clone(),
+        value_hidden: args.value_hidden.clone(),
+        activation: args.activation.clone(),
+        fixed_goals: args.fixed_goals,
         eval_episodes: args.eval_episodes.unwrap_or(base.eval_episodes),
     };
     let mut c = expert::ppo_config(&stage, args.seed)?;
@@ -205,8 +224,10 @@ mod sim {
     pub fn train_sim(c: &PpoConfig, args: &Args) -> anyhow::Result<RunSummary> {
         let scene = mxt_unimal::env_scene(&args.env)?;
         let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
-        let mut envs =
-            SimEnvs::new(&scene, &cfg, c.num_envs)?.with_progress_reward(c.progress_reward).with_heading_reward(c.heading_reward)?;
+        let mut envs = SimEnvs::new(&scene, &cfg, c.num_envs)?
+            .with_progress_reward(c.progress_reward)
+            .with_heading_reward(c.heading_reward)?
+            .with_fixed_goals(c.fixed_goals);
         let mut eval = SimEnvs::new(&scene, &cfg, c.eval_episodes)?;
         train(&mut envs, &mut eval, c, args)
     }

@@ -15,7 +15,7 @@ use mxt_compiler::scene::Scene;
 use mxt_env::{Env, EnvConfig};
 use mxt_policy::ppo::sim::{SimEnvs, PPO_OBS_CONFIG};
 use mxt_policy::ppo::trainer::load_expert;
-use mxt_policy::ppo::{Expert, PpoConfig, RunFiles, RunOptions, RunSummary};
+use mxt_policy::ppo::{Activation, Expert, PpoConfig, RunFiles, RunOptions, RunSummary};
 use mxt_policy::{Cpu, CpuTrain};
 
 use super::preset::ExpertStage;
@@ -69,6 +69,16 @@ pub fn ppo_config(stage: &ExpertStage, seed: u64) -> anyhow::Result<PpoConfig> {
     set(&mut c.entropy_cost, stage.entropy_cost);
     set(&mut c.discount, stage.discount);
     c.normalize_advantage |= stage.normalize_advantage;
+    c.fixed_goals |= stage.fixed_goals;
+    if let Some(h) = &stage.policy_hidden {
+        c.policy_hidden = h.clone();
+    }
+    if let Some(h) = &stage.value_hidden {
+        c.value_hidden = h.clone();
+    }
+    if let Some(a) = &stage.activation {
+        c.activation = Activation::parse(a).with_context(|| format!("activation '{a}': expected relu or swish"))?;
+    }
     // PPO's periodic evaluations use at most one copy per training environment.
     c.eval_episodes = stage.eval_episodes.min(c.num_envs.max(1));
     c.seed = seed;
@@ -95,7 +105,8 @@ pub fn train(
     let template = expert_env(scene, episode_length)?;
     let mut envs = SimEnvs::from_envs(vec![template.clone(); c.num_envs])?
         .with_progress_reward(c.progress_reward)
-        .with_heading_reward(c.heading_reward)?;
+        .with_heading_reward(c.heading_reward)?
+        .with_fixed_goals(c.fixed_goals);
     let mut eval = SimEnvs::from_envs(vec![template; c.eval_episodes])?;
     let info = run_info(&scene.model);
     let resume = RunFiles::in_dir(dir).checkpoint.exists();

@@ -82,6 +82,18 @@ pub struct ExpertStage {
     /// `mxt train-expert --discount`.
     #[serde(default)]
     pub discount: Option<f64>,
+    /// `mxt train-expert --policy-hidden` (default: the original's 256, 256).
+    #[serde(default)]
+    pub policy_hidden: Option<Vec<usize>>,
+    /// `mxt train-expert --value-hidden` (default: the original's 256, 256).
+    #[serde(default)]
+    pub value_hidden: Option<Vec<usize>>,
+    /// `mxt train-expert --activation`: relu (the original's) or swish.
+    #[serde(default)]
+    pub activation: Option<String>,
+    /// `mxt train-expert --fixed-goals`: every training environment keeps its first goal.
+    #[serde(default)]
+    pub fixed_goals: bool,
     /// Episodes of the expert evaluation stage (normalized final distance).
     pub eval_episodes: usize,
 }

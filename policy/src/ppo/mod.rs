@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::optim::{AdamConfig, Clip};
 
 pub use eval::{evaluate, evaluate_with, EvalResult, Expert};
+pub use network::Activation;
 pub use trainer::{run, Ppo, RunFiles, RunOptions, RunSummary};
 
 /// What one batched step returns, one entry per environment.
@@ -120,12 +121,24 @@ pub struct PpoConfig {
     /// `progress_reward`; for bodies with a front (the worm). 0: off.
     #[serde(default)]
     pub heading_reward: f64,
+    /// The original's goal protocol (facts 15.5): every training environment
+    /// keeps the goal of its first episode for the whole run, so training
+    /// sees `num_envs` goals in all. The caller applies it to the
+    /// environments (`SimEnvs::with_fixed_goals`); the learner then re-resets
+    /// them at checkpoint boundaries with the same seed, which redraws
+    /// nothing. Off: a new goal at every reset (docs/fidelity.md).
+    #[serde(default)]
+    pub fixed_goals: bool,
     /// Adam and gradient clipping (lr 3e-4, element-wise clip 0.1).
     pub adam: AdamConfig,
-    /// Policy MLP hidden sizes (Brax: 4 x 32, swish).
+    /// Policy MLP hidden sizes (the original's `ppo_mlp.py`: 256, 256).
     pub policy_hidden: Vec<usize>,
-    /// Value MLP hidden sizes (Brax: 5 x 256, swish).
+    /// Value MLP hidden sizes (the original's: 256, 256).
     pub value_hidden: Vec<usize>,
+    /// Nonlinearity of both MLPs (the original's ReLU). Checkpoints written
+    /// before it was recorded were trained with Brax's default, swish.
+    #[serde(default = "Activation::legacy")]
+    pub activation: Activation,
     /// Added to softplus(scale) (Brax's `min_std`, 0.001).
     pub min_std: f64,
     pub seed: u64,
@@ -160,9 +173,11 @@ impl PpoConfig {
             normalize_advantage: false,
             progress_reward: 0.0,
             heading_reward: 0.0,
+            fixed_goals: false,
             adam: AdamConfig { lr: 3e-4, beta1: 0.9, beta2: 0.999, eps: 1e-8, clip: Clip::Value(0.1) },
-            policy_hidden: vec![32; 4],
-            value_hidden: vec![256; 5],
+            policy_hidden: vec![256; 2],
+            value_hidden: vec![256; 2],
+            activation: Activation::Relu,
             min_std: 1e-3,
             seed: 0,
             total_steps: 100_000_000,

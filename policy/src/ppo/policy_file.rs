@@ -17,7 +17,7 @@ use mxt_compiler::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 use super::eval::Expert;
-use super::network::Mlp;
+use super::network::{Activation, Mlp};
 use super::normalizer::Normalizer;
 use crate::checkpoint::{export_params, import_params, read_framed, take_f32_arrays};
 use crate::rng::Rng;
@@ -32,6 +32,9 @@ struct PolicyHeader {
     obs_dim: usize,
     action_dim: usize,
     policy_hidden: Vec<usize>,
+    /// Absent in files written before it was recorded, which all used swish.
+    #[serde(default = "Activation::legacy")]
+    activation: Activation,
     min_std: f64,
     normalizer: Normalizer,
     /// The training run's description (`{"env": NAME}`), checked by loaders.
@@ -59,6 +62,7 @@ pub fn policy_file_bytes<B: Backend>(expert: &Expert<B>, info: &PolicyInfo) -> R
         obs_dim: expert.obs_dim(),
         action_dim: expert.action_dim(),
         policy_hidden,
+        activation: expert.policy.activation,
         min_std: expert.min_std,
         normalizer: expert.normalizer.clone(),
         run: info.run.clone(),
@@ -112,7 +116,7 @@ pub fn policy_info_of_bytes(bytes: &[u8], file: &str) -> Result<PolicyInfo> {
 pub fn expert_from_policy_bytes<B: Backend>(bytes: &[u8], file: &str, device: &B::Device) -> Result<(Expert<B>, PolicyInfo)> {
     let (h, params) = parse(bytes, file)?;
     // The initial weights are replaced; the generator only shapes the layers.
-    let shape = Mlp::new(&mut Rng::new(0), h.obs_dim, &h.policy_hidden, 2 * h.action_dim, device);
+    let shape = Mlp::new(&mut Rng::new(0), h.obs_dim, &h.policy_hidden, 2 * h.action_dim, h.activation, device);
     let policy = import_params(shape, params, file)?;
     let expert = Expert { policy, normalizer: h.normalizer, min_std: h.min_std, device: device.clone() };
     Ok((expert, PolicyInfo { run: h.run, update: h.update, env_steps: h.env_steps }))

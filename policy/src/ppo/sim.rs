@@ -41,6 +41,8 @@ pub struct SimEnvs {
     action_dim: usize,
     actions: Vec<Vec<f64>>,
     progress_reward: f64,
+    /// [`VecEnv::set_fixed_goals`], kept across resets.
+    fixed_goals: bool,
     /// Normalized distance of every environment's current state.
     distance: Vec<f64>,
     heading: Option<Heading>,
@@ -133,6 +135,7 @@ impl SimEnvs {
             action_dim,
             actions: vec![vec![0.0; action_dim]; n],
             progress_reward: 0.0,
+            fixed_goals: false,
             distance,
             heading: None,
             heading_cos: Vec::new(),
@@ -142,6 +145,15 @@ impl SimEnvs {
     /// Adds `w x (d_before - d_after)` (normalized distance) to every step's reward.
     pub fn with_progress_reward(mut self, w: f64) -> SimEnvs {
         self.progress_reward = w;
+        self
+    }
+
+    /// With `fixed`, every environment replays the goal of its first
+    /// episode after each auto-reset (PPO's `fixed_goals`, the original's
+    /// protocol); a [`Envs::reset`] with a new seed draws new first goals.
+    pub fn with_fixed_goals(mut self, fixed: bool) -> SimEnvs {
+        self.fixed_goals = fixed;
+        self.vec.set_fixed_goals(fixed);
         self
     }
 
@@ -193,6 +205,7 @@ impl Envs for SimEnvs {
         // Env::reset restores the model's reference state, so the clones'
         // current state does not matter.
         self.vec = VecEnv::from_tasks(self.vec.envs().to_vec(), seed)?;
+        self.vec.set_fixed_goals(self.fixed_goals);
         self.distance = self.vec.envs().iter().map(EnvTask::normalized_distance).collect();
         self.heading_cos = self.heading_cosines();
         Ok(self.flat_obs())

@@ -7,7 +7,8 @@
 //! Bit-identical resume: a checkpoint holds the parameters, Adam's moments,
 //! the normalizer (f64), the generator state and the counters. The
 //! environments' state is not saved; instead the batch is reset (seed
-//! derived from the run seed and the update index) at every multiple of
+//! derived from the run seed and the update index, or the run seed alone
+//! with `fixed_goals`) at every multiple of
 //! `checkpoint_every`, where an uninterrupted run resets too. So resuming
 //! from any periodic checkpoint reproduces the uninterrupted run bit for bit.
 
@@ -153,7 +154,8 @@ impl<B: AutodiffBackend> Ppo<B> {
         if obs_dim == 0 || action_dim == 0 {
             return Err(Error::invalid("PPO", format!("observation ({obs_dim}) and action ({action_dim}) sizes must be positive")));
         }
-        let net = ActorCritic::new(config.seed, obs_dim, action_dim, &config.policy_hidden, &config.value_hidden, device);
+        let net =
+            ActorCritic::new(config.seed, obs_dim, action_dim, &config.policy_hidden, &config.value_hidden, config.activation, device);
         Ok(Ppo {
             net,
             normalizer: Normalizer::new(obs_dim, config.normalize_observations),
@@ -222,8 +224,10 @@ impl<B: AutodiffBackend> Ppo<B> {
         Ok(())
     }
 
-    /// The seed of the environment reset before update `update`.
-    fn reset_seed(&self, update: u64) -> u64 {
+    /// The seed of the environment reset before update `update`; with
+    /// fixed goals always the first one, so every re-reset draws the same goals.
+    pub fn reset_seed(&self, update: u64) -> u64 {
+        let update = if self.config.fixed_goals { 0 } else { update };
         Rng::derived(self.config.seed, &format!("ppo-env-reset-{update}")).next_u64()
     }
 
