@@ -93,6 +93,8 @@ pub struct GpuVecEnv<R: Runtime = WgpuRuntime> {
     envs: Vec<EnvTask>,
     physics: GpuPhysics<R>,
     seed: u64,
+    /// [`mxt_env::VecEnv::set_fixed_goals`]'s protocol.
+    fixed_goals: bool,
     frame_skip: u32,
     rows: usize,
     width: usize,
@@ -217,6 +219,7 @@ impl<R: Runtime> GpuVecEnv<R> {
             envs,
             physics,
             seed,
+            fixed_goals: false,
             frame_skip,
             rows,
             width,
@@ -248,6 +251,24 @@ impl<R: Runtime> GpuVecEnv<R> {
         Ok(u32::from_bytes(&bytes)[..b.len].to_vec())
     }
 
+    /// [`mxt_env::VecEnv::set_fixed_goals`]: with `fixed`, every episode of
+    /// environment `i` starts from the draw of its episode 0. Takes effect at
+    /// the next reset of each environment.
+    pub fn set_fixed_goals(&mut self, fixed: bool) {
+        self.fixed_goals = fixed;
+    }
+
+    pub fn fixed_goals(&self) -> bool {
+        self.fixed_goals
+    }
+
+    /// Restarts every environment at episode 0 of the seed sequence of
+    /// `seed` (the same episodes as a new batch with that seed).
+    pub fn reseed(&mut self, seed: u64) -> Result<()> {
+        self.seed = seed;
+        self.reset()
+    }
+
     /// Restarts every environment at episode 0 of its seed sequence.
     pub fn reset(&mut self) -> Result<()> {
         self.episodes.fill(0);
@@ -263,7 +284,8 @@ impl<R: Runtime> GpuVecEnv<R> {
         }
         let mut start: [Vec<f64>; 4] = Default::default();
         for &i in worlds {
-            let st = self.envs[i].begin_episode(episode_seed(self.seed, i, self.episodes[i]));
+            let episode = if self.fixed_goals { 0 } else { self.episodes[i] };
+            let st = self.envs[i].begin_episode(episode_seed(self.seed, i, episode));
             for (buf, part) in start.iter_mut().zip([&st.qpos, &st.qvel, &st.mocap_pos, &st.mocap_quat]) {
                 buf.extend_from_slice(part);
             }

@@ -275,3 +275,26 @@ fn a_nan_action_is_refused_before_stepping() {
     let e = env.step_rows(&a[1..]).unwrap_err().to_string();
     assert!(e.contains("row outputs"), "{e}");
 }
+
+/// The fixed-goal protocol (every episode replays episode 0's start) and
+/// reseeding give the CPU runtime's episodes.
+#[test]
+fn fixed_goals_and_reseeding_match_the_cpu_runtime() {
+    let mut p = Pair::new(&["ant_reach_4", "claw_push_2"], &EnvConfig::default(), 2, 4);
+    p.cpu.set_fixed_goals(true);
+    p.gpu.set_fixed_goals(true);
+    let mut rng = Lcg(9);
+    let mut seeds = Vec::new();
+    for k in 0..6 {
+        let a = p.actions(&mut rng);
+        p.step(&a, &format!("fixed goals, step {k}"));
+        seeds.extend(p.gpu.ended().iter().flatten().map(|e| e.seed));
+    }
+    assert_eq!(seeds.len(), 6, "three episodes of length 2 for each of two environments");
+    assert!(seeds.chunks(2).all(|c| c == &seeds[..2]), "fixed goals replay the first start: {seeds:?}");
+    p.cpu.reseed(21);
+    p.gpu.reseed(21).unwrap();
+    p.check_obs("after reseeding");
+    let a = p.actions(&mut rng);
+    p.step(&a, "after reseeding, step 0");
+}
