@@ -5,25 +5,15 @@
 
 use mxt_compiler::catalogue::Catalogue;
 use mxt_compiler::compose;
-use mxt_env::{bench, EnvConfig};
-
-const MIX: [&str; 8] = [
-    "ant_reach_4",
-    "claw_push_3",
-    "centipede_touch_4",
-    "worm_push_4",
-    "ant_reach_handsup_4",
-    "ant_push_3",
-    "claw_reach_handsup_3",
-    "ant_reach2_handsup_4",
-];
+use mxt_env::bench::{self, MIX};
+use mxt_env::EnvConfig;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
     let batch = args.first().copied().unwrap_or(64);
     let steps = args.get(1).copied().unwrap_or(200);
     let catalogue = Catalogue::load()?;
-    let scenes = (0..batch).map(|i| compose::compile_env_in(&catalogue, MIX[i % MIX.len()])).collect::<Result<Vec<_>, _>>()?;
+    let scenes = bench::mix(batch).into_iter().map(|n| compose::compile_env_in(&catalogue, n)).collect::<Result<Vec<_>, _>>()?;
     let cfg = EnvConfig::default();
     let mut counts = vec![1];
     let all = rayon::current_num_threads();

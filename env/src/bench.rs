@@ -9,6 +9,26 @@ use mxt_compiler::Result;
 use super::{EnvConfig, VecEnv};
 use mxt_sim::rng::Rng;
 
+/// The environments of `mxt bench envs` (every procedural morphology family
+/// and task family), cycled to fill the batch: environment `i` is
+/// `MIX[i % MIX.len()]`. One list, so the CLI, the example and the Python
+/// benchmark measure the same batch.
+pub const MIX: [&str; 8] = [
+    "ant_reach_4",
+    "claw_push_3",
+    "centipede_touch_4",
+    "worm_push_4",
+    "ant_reach_handsup_4",
+    "ant_push_3",
+    "claw_reach_handsup_3",
+    "ant_reach2_handsup_4",
+];
+
+/// The names of a benchmark batch of `batch` environments ([`MIX`] cycled).
+pub fn mix(batch: usize) -> Vec<&'static str> {
+    (0..batch).map(|i| MIX[i % MIX.len()]).collect()
+}
+
 /// One measurement.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Throughput {

@@ -87,6 +87,37 @@ impl DivisionEval {
     }
 }
 
+/// The summary table of `mxt eval` (and `mxt.evaluate` in Python): one line
+/// per environment, then the division's means; `policy` names what acted.
+pub fn table(d: &DivisionEval, policy: &str) -> String {
+    let w = d.envs.iter().map(|e| e.env.len()).max().unwrap_or(0).max(11);
+    let mut s = format!(
+        "{:<w$}  {:>8}  {:>12}  {:>8}  {:>11}  {:>8}\n",
+        "environment", "episodes", "norm. dist.", "success", "mean return", "unstable"
+    );
+    for e in &d.envs {
+        let unstable = e.episodes.iter().filter(|x| x.instability.is_some()).count();
+        s += &format!(
+            "{:<w$}  {:>8}  {:>12.4}  {:>8.3}  {:>11.3}  {:>8}\n",
+            e.env,
+            e.episodes.len(),
+            e.normalized_distance(),
+            e.success_rate(),
+            e.mean_return(),
+            unstable
+        );
+    }
+    s += &format!(
+        "division {} ({} environments, {} episodes, policy {policy}): normalized final distance {:.4}, success rate {:.3}\n",
+        d.name,
+        d.envs.len(),
+        d.episodes(),
+        d.normalized_distance(),
+        d.success_rate()
+    );
+    s
+}
+
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 {

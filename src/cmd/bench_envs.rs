@@ -6,19 +6,8 @@
 use anyhow::{bail, Context};
 use mxt_compiler::catalogue::Catalogue;
 use mxt_compiler::compose;
-use mxt_env::{bench, EnvConfig};
-
-/// The mix, cycled to fill the batch.
-pub const MIX: [&str; 8] = [
-    "ant_reach_4",
-    "claw_push_3",
-    "centipede_touch_4",
-    "worm_push_4",
-    "ant_reach_handsup_4",
-    "ant_push_3",
-    "claw_reach_handsup_3",
-    "ant_reach2_handsup_4",
-];
+use mxt_env::bench::{self, MIX};
+use mxt_env::EnvConfig;
 
 #[derive(clap::Args)]
 pub struct EnvsArgs {
@@ -38,8 +27,9 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
         bail!("--batch and --steps must be at least 1");
     }
     let catalogue = Catalogue::load()?;
-    let scenes = (0..args.batch)
-        .map(|i| compose::compile_env_in(&catalogue, MIX[i % MIX.len()]).with_context(|| format!("compiling {}", MIX[i % MIX.len()])))
+    let scenes = bench::mix(args.batch)
+        .into_iter()
+        .map(|n| compose::compile_env_in(&catalogue, n).with_context(|| format!("compiling {n}")))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let cfg = EnvConfig { obs: args.obs.clone(), ..EnvConfig::default() };
     let threads = rayon::current_num_threads();

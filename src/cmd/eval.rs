@@ -91,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         mxt_compiler::atomic::write_atomic(path, csv.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     }
     let division = DivisionEval { name, envs: results };
-    print!("{}", table(&division, &args.policy));
+    print!("{}", eval::table(&division, &args.policy));
     Ok(())
 }
 
@@ -128,35 +128,5 @@ fn episodes_csv(envs: &mut [Env], results: &[eval::EnvEval]) -> String {
             s.push('\n');
         }
     }
-    s
-}
-
-/// The summary table: one line per environment, then the division's means.
-pub fn table(d: &DivisionEval, policy: &str) -> String {
-    let w = d.envs.iter().map(|e| e.env.len()).max().unwrap_or(0).max(11);
-    let mut s = format!(
-        "{:<w$}  {:>8}  {:>12}  {:>8}  {:>11}  {:>8}\n",
-        "environment", "episodes", "norm. dist.", "success", "mean return", "unstable"
-    );
-    for e in &d.envs {
-        let unstable = e.episodes.iter().filter(|x| x.instability.is_some()).count();
-        s += &format!(
-            "{:<w$}  {:>8}  {:>12.4}  {:>8.3}  {:>11.3}  {:>8}\n",
-            e.env,
-            e.episodes.len(),
-            e.normalized_distance(),
-            e.success_rate(),
-            e.mean_return(),
-            unstable
-        );
-    }
-    s += &format!(
-        "division {} ({} environments, {} episodes, policy {policy}): normalized final distance {:.4}, success rate {:.3}\n",
-        d.name,
-        d.envs.len(),
-        d.episodes(),
-        d.normalized_distance(),
-        d.success_rate()
-    );
     s
 }
