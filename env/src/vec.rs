@@ -51,6 +51,10 @@ pub struct EpisodeEnd {
     pub normalized_distance: f64,
     /// Set when the episode ended because the simulation diverged.
     pub instability: Option<Instability>,
+    /// The episode's last observation (`rows x (width * history)`, unpadded):
+    /// after the auto-reset [`VecEnv::obs`] is the next episode's first, and
+    /// a learner bootstrapping a truncated episode needs this one.
+    pub final_obs: Vec<f64>,
 }
 
 /// Observations of all environments padded to a common row count (f32, the
@@ -189,6 +193,18 @@ impl VecEnv {
         self.reset_chosen();
     }
 
+    /// [`VecEnv::reset`] onto the seed sequence of `seed` (Gymnasium's
+    /// `reset(seed=...)`): afterwards the batch behaves as one built with `seed`.
+    pub fn reseed(&mut self, seed: u64) {
+        self.seed = seed;
+        self.reset();
+    }
+
+    /// The seed whose sequence the episodes follow.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
     /// Resets the worlds in `to_reset` to their tasks' next starts (the
     /// current `episodes` count) and observes them.
     fn reset_chosen(&mut self) {
@@ -282,6 +298,7 @@ impl VecEnv {
                     distances: env.distances(),
                     normalized_distance: env.normalized_distance(),
                     instability: step.instability.clone(),
+                    final_obs: env.obs().to_vec(),
                 });
                 if ended.is_some() {
                     *episode += 1;
