@@ -4,6 +4,7 @@
 //!   a Python process running the pinned `mujoco`, speaking JSON lines);
 //! - [`parity`]: stage-by-stage comparison of mxt-sim with a reference,
 //!   judged on the reference's own inputs;
+//! - [`table`]: the stage table of `mxt parity` (worst error per stage and field);
 //! - [`randgen`]: random MJCF models for parity tests.
 
 // MuJoCo names (qM, efc_J) are kept on purpose.
@@ -12,6 +13,7 @@
 pub mod client;
 pub mod parity;
 pub mod randgen;
+pub mod table;
 
 /// The oracle server (`oracle/python/server.py`): MJCF in, MuJoCo's fields out.
 pub const SERVER_PY: &str = include_str!("../python/server.py");

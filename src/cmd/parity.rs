@@ -12,10 +12,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context};
 use mxt_compiler::mjcf::read_mjcf_file;
 use mxt_oracle::client::{find_python, Loaded, Oracle};
-use mxt_oracle::parity::{compare_constraints, compare_model, compare_stages, random_state};
-use mxt_sim::rng::Rng;
-use mxt_sim::{Data, Model};
-use serde_json::json;
+use mxt_oracle::table::{format_table, passes, stage_table, TableOptions};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -51,52 +48,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn parity_one(oracle: &mut Oracle, path: &Path, args: &Args) -> anyhow::Result<usize> {
-    let mut scene = read_mjcf_file(path)?;
+    let scene = read_mjcf_file(path)?;
     let abs = std::fs::canonicalize(path).with_context(|| format!("{}", path.display()))?;
     let mut r = Loaded::load_path(oracle, &abs).map_err(anyhow::Error::msg)?;
-    if !args.with_constraints {
-        scene.option.flags.contact = false;
-        scene.option.flags.limit = false;
-        scene.option.flags.frictionloss = false;
-        r.request(json!({"cmd": "set_option", "disable": ["contact", "limit", "frictionloss"]})).map_err(anyhow::Error::msg)?;
-    }
-    let model = Model::from_scene(&scene).with_context(|| format!("building the model of {}", path.display()))?;
-    let mut data = Data::new(&model);
-    // Worst error per (stage, field), in pipeline order.
-    let mut worst: Vec<((&'static str, &'static str), f64)> = Vec::new();
-    let mut add = |rows: Vec<mxt_oracle::parity::Row>| {
-        for row in rows {
-            let key = (row.stage, row.field);
-            let k = match worst.iter().position(|(k, _)| *k == key) {
-                Some(k) => k,
-                None => {
-                    worst.push((key, 0.0));
-                    worst.len() - 1
-                }
-            };
-            if row.max_rel_err > worst[k].1 || row.max_rel_err.is_nan() {
-                worst[k].1 = row.max_rel_err;
-            }
-        }
-    };
-    add(compare_model(&model, &mut r).map_err(anyhow::Error::msg)?);
-    let mut rng = Rng::new(args.seed);
-    for _ in 0..args.states {
-        let state = random_state(&model, &mut rng);
-        add(compare_stages(&model, &mut data, &mut r, &state).map_err(anyhow::Error::msg)?);
-        if args.with_constraints {
-            add(compare_constraints(&model, &mut data, &mut r, &state).map_err(anyhow::Error::msg)?);
-        }
-    }
+    let opts = TableOptions { states: args.states, seed: args.seed, with_constraints: args.with_constraints };
+    let label = path.display().to_string();
+    let rows = stage_table(&scene, &label, &mut r, &opts).map_err(anyhow::Error::msg)?;
     r.free().map_err(anyhow::Error::msg)?;
-
-    println!("{} ({} states)", path.display(), args.states);
-    println!("{:<16} | {:<20} | {:>11} | pass", "stage", "field", "max rel err");
-    let mut failed = 0;
-    for ((stage, field), e) in &worst {
-        let pass = *e <= args.tol;
-        failed += usize::from(!pass);
-        println!("{stage:<16} | {field:<20} | {e:>11.3e} | {}", if pass { "yes" } else { "NO" });
-    }
-    Ok(failed)
+    print!("{}", format_table(&label, args.states, &rows, args.tol));
+    Ok(rows.iter().filter(|row| !passes(row, args.tol)).count())
 }
