@@ -148,5 +148,61 @@ impl Recorder {
     }
 }
 
+/// What [`record_episodes`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RolloutStats {
+    /// Control steps recorded.
+    pub steps: u64,
+    /// Steps that reached success (each ends its episode).
+    pub successes: u64,
+    /// Episodes that ended because the simulation diverged.
+    pub diverged: u64,
+}
+
+/// The policy of [`record_episodes`]: environment index and environment in,
+/// action (ctrl order) out.
+pub type Act<'a, E> = dyn FnMut(usize, &mxt_env::Env) -> std::result::Result<Vec<f64>, E> + 'a;
+
+/// Records `episodes` episodes of every environment of `envs` (added to
+/// `rec` in that order, environment `i` at index `i`): episode-major, as
+/// `mxt rollout` writes them, episode k of environment i reset with
+/// `episode_seed(seed, i, k)`. `act(i, env)` chooses environment i's action
+/// from its current observation; `diverged(instability, k)` hears of an
+/// episode k that ends in a divergence (it is recorded as it ended).
+pub fn record_episodes<E: From<mxt_compiler::Error>>(
+    rec: &mut Recorder,
+    envs: &mut [mxt_env::Env],
+    episodes: u64,
+    seed: u64,
+    act: &mut Act<'_, E>,
+    diverged: &mut dyn FnMut(&mxt_env::Instability, u64),
+) -> std::result::Result<RolloutStats, E> {
+    let mut stats = RolloutStats::default();
+    for k in 0..episodes {
+        for (i, env) in envs.iter_mut().enumerate() {
+            let s = mxt_env::episode_seed(seed, i, k);
+            env.reset(s);
+            rec.begin_episode(i, s, &env_goals(env))?;
+            loop {
+                rec.observe_env(i, env)?;
+                if env.is_done() {
+                    break;
+                }
+                let action = act(i, env)?;
+                let step = env.step(&action)?;
+                rec.act(i, &action, &Outcome::from(&step))?;
+                stats.steps += 1;
+                stats.successes += u64::from(step.success);
+                if let Some(bad) = &step.instability {
+                    stats.diverged += 1;
+                    diverged(bad, k);
+                }
+            }
+            rec.end_episode(i)?;
+        }
+    }
+    Ok(stats)
+}
+
 #[cfg(test)]
 mod tests;

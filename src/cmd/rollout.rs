@@ -6,11 +6,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use mxt_env::{episode_seed, Env, EnvConfig};
+use mxt_env::{Env, EnvConfig};
 use mxt_policy::graph::EnvGraph;
 use mxt_policy::infer::Inference;
 use mxt_policy::Cpu;
-use mxt_record::{env_goals, EnvInfo, ObsEncoding, Outcome, RecordOptions, Recorder, RecordingInfo};
+use mxt_record::{record_episodes, EnvInfo, ObsEncoding, RecordOptions, Recorder, RecordingInfo, RolloutStats};
 use mxt_sim::rng::Rng;
 use mxt_unimal::EnvResolver;
 
@@ -121,31 +121,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for e in &envs {
         rec.add_env(&EnvInfo::of_env(e, args.seed))?;
     }
-    let (mut steps, mut successes, mut diverged) = (0u64, 0u64, 0u64);
     let mut buf = Vec::new();
-    for k in 0..args.episodes {
-        for (i, env) in envs.iter_mut().enumerate() {
-            let seed = episode_seed(args.seed, i, k);
-            env.reset(seed);
-            rec.begin_episode(i, seed, &env_goals(env))?;
-            loop {
-                rec.observe_env(i, env)?;
-                if env.is_done() {
-                    break;
-                }
-                let action = policy.act(i, env, &mut buf)?;
-                let step = env.step(&action)?;
-                rec.act(i, &action, &Outcome::from(&step))?;
-                steps += 1;
-                successes += u64::from(step.success);
-                if let Some(bad) = &step.instability {
-                    diverged += 1;
-                    eprintln!("warning: {bad}; episode {k} ends there");
-                }
-            }
-            rec.end_episode(i)?;
-        }
-    }
+    let stats =
+        record_episodes(&mut rec, &mut envs, args.episodes, args.seed, &mut |i, env| policy.act(i, env, &mut buf), &mut |bad, k| {
+            eprintln!("warning: {bad}; episode {k} ends there")
+        })?;
+    let RolloutStats { steps, successes, diverged } = stats;
     let path = rec.finish()?;
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     println!(
