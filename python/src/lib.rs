@@ -47,6 +47,13 @@ fn bench_mix(batch: usize) -> Vec<&'static str> {
     mxt_env::bench::mix(batch)
 }
 
+/// Panics inside the boundary, so the tests can see a panic arrive as
+/// `mxt.MxtError` (not part of the API).
+#[pyfunction]
+fn _panic(what: &str) -> PyResult<()> {
+    util::guard(|| panic!("{what}"))
+}
+
 #[pymodule]
 fn _mxt(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -66,6 +73,7 @@ fn _mxt(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(env::obs_config_name, m)?)?;
     m.add_function(wrap_pyfunction!(bench_envs, m)?)?;
     m.add_function(wrap_pyfunction!(bench_mix, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic, m)?)?;
     m.add_class::<sim::PyModel>()?;
     m.add_class::<sim::PyData>()?;
     m.add_class::<env::PyEnvInfo>()?;
