@@ -107,3 +107,32 @@ def test_divergence_warns_and_resets():
     assert np.isfinite(d.qvel).all()
     d.reset()
     assert d.time == 0.0 and d.qpos[2] == 0.5
+
+
+def test_hostile_mjcf_never_takes_the_interpreter_down():
+    text = mxt.compile("claw_push_3")["mjcf"]
+    # Every prefix, and values no model should have: each raises or loads.
+    cases = [text[:k] for k in range(0, len(text), max(1, len(text) // 60))]
+    cases += [
+        text.replace('timestep="0.005"', 'timestep="-1"'),
+        text.replace('timestep="0.005"', 'timestep="nan"'),
+        text.replace("<worldbody>", "<worldbody><body><joint type='ball'/><geom size='1e308'/></body>", 1),
+        "<mujoco><size memory='1T'/><worldbody/></mujoco>",
+        "\x00\xff<mujoco>",
+    ]
+    loaded = 0
+    for xml in cases:
+        try:
+            d = mxt.Data(mxt.Model.from_mjcf(xml if xml.lstrip().startswith("<") else "<" + xml))
+        except mxt.MxtError:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            d.step(5)
+        loaded += 1
+    assert loaded >= 1
+
+
+def test_a_panic_is_an_mxt_error():
+    with pytest.raises(mxt.MxtError, match="internal error in mxt: deliberate"):
+        mxt._mxt._panic("deliberate")
