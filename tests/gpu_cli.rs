@@ -240,3 +240,43 @@ fn train_expert_rollouts_run_on_the_gpu() {
     let bad = mxt().args(["train-expert", "ant_reach_2", "--gpu-runtime", "wgpu", "--out"]).arg(&out).output().expect("mxt runs");
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--gpu-runtime applies to --sim gpu only"));
 }
+
+/// PPO's environments over the device task runtime give the learner what
+/// they give over the host one: observations, shaped rewards (progress and
+/// heading bonuses), episode ends and distances, with fixed goals across
+/// auto-resets and after a reseed.
+#[test]
+fn ppo_environments_on_the_device_task_runtime_match_the_host_ones() {
+    use mxt_env::{EnvConfig, EnvTask, VecEnv};
+    use mxt_policy::ppo::sim::{SimEnvs, PPO_OBS_CONFIG};
+    use mxt_policy::ppo::Envs;
+    let scene = compose::compile_env("worm_touch_4").expect("catalogue env");
+    let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
+    let mut task = EnvTask::new(&scene, &cfg).unwrap();
+    task.set_episode_length(5);
+    let tasks = vec![task; 3];
+    let models: Vec<_> = tasks.iter().map(|t| t.model_arc().clone()).collect();
+    let shaped = |e: SimEnvs| e.with_progress_reward(50.0).with_heading_reward(40.0).unwrap().with_fixed_goals(true);
+    let host = mxt_gpu::GpuPhysics::from_models(models.clone()).unwrap();
+    let mut cpu = shaped(SimEnvs::from_batch(Box::new(VecEnv::with_physics(tasks.clone(), Box::new(host), 0).unwrap())).unwrap());
+    let device = mxt_gpu::GpuPhysics::from_models(models).unwrap();
+    let mut gpu = shaped(SimEnvs::from_batch(Box::new(mxt_gpu_env::GpuVecEnv::new(tasks, device, 0).unwrap())).unwrap());
+    let close = |a: &[f64], b: &[f64], tol: f64, what: &str| {
+        assert_eq!(a.len(), b.len(), "{what}");
+        let e = max_rel(a, b);
+        assert!(e <= tol, "{what}: error {e:.2e}");
+    };
+    close(&gpu.reset(7).unwrap(), &cpu.reset(7).unwrap(), 2e-4, "first observations");
+    let mut ends = 0;
+    for k in 0..12 {
+        let a: Vec<f64> = (0..3 * cpu.action_dim()).map(|j| ((j + 3 * k) as f64 * 0.7).sin()).collect();
+        let (c, g) = (cpu.step(&a).unwrap(), gpu.step(&a).unwrap());
+        assert_eq!((&c.done, &c.truncated), (&g.done, &g.truncated), "step {k}: episode ends");
+        close(&g.obs, &c.obs, 2e-4, &format!("step {k}: observations"));
+        close(&g.distance, &c.distance, 1e-4, &format!("step {k}: distances"));
+        close(&g.reward, &c.reward, 2e-3, &format!("step {k}: shaped rewards"));
+        ends += c.done.iter().filter(|&&d| d).count();
+    }
+    assert!(ends >= 6, "expected auto-resets within 12 steps of 5-step episodes, saw {ends}");
+    close(&gpu.reset(3).unwrap(), &cpu.reset(3).unwrap(), 2e-4, "observations after a reseed");
+}

@@ -16,7 +16,7 @@ pub mod bench;
 pub mod eval;
 mod vec;
 
-pub use vec::{episode_seed, goal_seed, BatchObs, EpisodeEnd, VecEnv};
+pub use vec::{episode_seed, goal_seed, split_actions, BatchObs, EpisodeEnd, TaskBatch, VecEnv};
 
 use std::sync::Arc;
 

@@ -13,7 +13,7 @@
 
 use rayon::prelude::*;
 
-use mxt_compiler::scene::Scene;
+use mxt_compiler::scene::{Scene, Vec3};
 use mxt_compiler::{Error, Result};
 use mxt_sim::physics::{Field, Physics};
 use mxt_sim::CpuPhysics;
@@ -65,6 +65,10 @@ pub struct EpisodeEnd {
     pub normalized_distance: f64,
     /// Set when the episode ended because the simulation diverged.
     pub instability: Option<Instability>,
+    /// The episode's last observation (`rows x (width * history)`, unpadded):
+    /// after the auto-reset [`VecEnv::obs`] is the next episode's first, and
+    /// a learner bootstrapping a truncated episode needs this one.
+    pub final_obs: Vec<f64>,
 }
 
 /// Observations of all environments padded to a common row count (f32, the
@@ -228,6 +232,11 @@ impl VecEnv {
         self.reset_chosen();
     }
 
+    /// The seed whose sequence the episodes follow.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
     /// Resets the worlds in `to_reset` to their tasks' next starts (the
     /// current `episodes` count) and observes them.
     fn reset_chosen(&mut self) {
@@ -322,6 +331,7 @@ impl VecEnv {
                     distances: env.distances(),
                     normalized_distance: env.normalized_distance(),
                     instability: step.instability.clone(),
+                    final_obs: env.obs().to_vec(),
                 });
                 if ended.is_some() {
                     *episode += 1;
@@ -444,6 +454,101 @@ impl VecEnv {
             out.real_rows.push(r);
         }
     }
+}
+
+/// What a learner needs of a batch of environments with auto-reset, on
+/// whichever runtime steps it: [`VecEnv`] (the task runtime on the host,
+/// over any physics batch) or `mxt_gpu_env::GpuVecEnv` (the task runtime on
+/// the device). Both follow the same seed sequence and fixed-goal protocol,
+/// so a learner's run does not depend on which one it is given beyond f32
+/// rounding.
+pub trait TaskBatch {
+    /// The environments' task sides, in world order (names, sizes, goals; a
+    /// device runtime does not keep their state current).
+    fn tasks(&self) -> &[EnvTask];
+    /// [`VecEnv::set_fixed_goals`].
+    fn set_fixed_goals(&mut self, fixed: bool);
+    /// [`VecEnv::reseed`].
+    fn reseed(&mut self, seed: u64) -> Result<()>;
+    /// Every environment's observation ([`EnvTask::obs`]: `rows x row_width`,
+    /// unpadded), concatenated in world order into `out` (cleared first).
+    fn flat_obs(&self, out: &mut Vec<f64>) -> Result<()>;
+    /// [`VecEnv::step`] with the actions of all environments concatenated
+    /// (each `action_dim` values, ctrl order).
+    fn step_flat(&mut self, actions: &[f64]) -> Result<Vec<Step>>;
+    /// [`VecEnv::ended`].
+    fn ended(&self) -> &[Option<EpisodeEnd>];
+    /// The normalized distance of every environment's current state (after an
+    /// auto-reset, the new episode's start).
+    fn normalized_distances(&self) -> Result<Vec<f64>>;
+    /// Centres of mass (`xipos`) of `bodies` in every world, world-major:
+    /// `n x bodies.len()`.
+    fn xipos_of(&self, bodies: &[usize]) -> Result<Vec<Vec3>>;
+}
+
+impl TaskBatch for VecEnv {
+    fn tasks(&self) -> &[EnvTask] {
+        self.envs()
+    }
+
+    fn set_fixed_goals(&mut self, fixed: bool) {
+        VecEnv::set_fixed_goals(self, fixed);
+    }
+
+    fn reseed(&mut self, seed: u64) -> Result<()> {
+        VecEnv::reseed(self, seed);
+        Ok(())
+    }
+
+    fn flat_obs(&self, out: &mut Vec<f64>) -> Result<()> {
+        out.clear();
+        for e in &self.envs {
+            out.extend_from_slice(e.obs());
+        }
+        Ok(())
+    }
+
+    fn step_flat(&mut self, actions: &[f64]) -> Result<Vec<Step>> {
+        let per_env = split_actions(&self.envs, actions)?;
+        Ok(self.step(&per_env)?.to_vec())
+    }
+
+    fn ended(&self) -> &[Option<EpisodeEnd>] {
+        VecEnv::ended(self)
+    }
+
+    fn normalized_distances(&self) -> Result<Vec<f64>> {
+        Ok(self.envs.iter().map(EnvTask::normalized_distance).collect())
+    }
+
+    fn xipos_of(&self, bodies: &[usize]) -> Result<Vec<Vec3>> {
+        self.envs.iter().flat_map(|e| bodies.iter().map(move |&b| body_xipos(e, b))).collect()
+    }
+}
+
+fn body_xipos(e: &EnvTask, b: usize) -> Result<Vec3> {
+    e.bodies().get(b).map(|s| s.xipos).ok_or_else(|| Error::invalid(format!("environment '{}'", e.name()), format!("no body {b}")))
+}
+
+/// `actions` (every environment's, concatenated) cut into each
+/// environment's `action_dim` values; an error naming the sizes otherwise.
+pub fn split_actions(envs: &[EnvTask], actions: &[f64]) -> Result<Vec<Vec<f64>>> {
+    let want: usize = envs.iter().map(EnvTask::action_dim).sum();
+    if actions.len() != want {
+        return Err(Error::invalid(
+            "batch actions",
+            format!("{} actions for {} environments taking {want} in all", actions.len(), envs.len()),
+        ));
+    }
+    let mut at = 0;
+    Ok(envs
+        .iter()
+        .map(|e| {
+            let a = actions[at..at + e.action_dim()].to_vec();
+            at += e.action_dim();
+            a
+        })
+        .collect())
 }
 
 /// World `i`'s slices of the flat [`VIEW_FIELDS`] arrays.

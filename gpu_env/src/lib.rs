@@ -118,6 +118,8 @@ pub struct GpuVecEnv<R: Runtime = WgpuRuntime> {
     action_mask: Vec<f32>,
     /// The host copy of `out` after the last step (before its resets).
     last: Vec<f32>,
+    /// The host copy of `out` of the current states (after the last step's resets).
+    now: Vec<f32>,
     times: StepTimes,
 }
 
@@ -226,6 +228,7 @@ impl<R: Runtime> GpuVecEnv<R> {
             row_mask,
             action_mask,
             last: vec![0.0; n * O_STRIDE],
+            now: vec![0.0; n * O_STRIDE],
             times: StepTimes::default(),
         };
         let mut v = v;
@@ -274,7 +277,10 @@ impl<R: Runtime> GpuVecEnv<R> {
         self.episodes.fill(0);
         self.ended.fill(None);
         let all: Vec<usize> = (0..self.envs.len()).collect();
-        self.reset_worlds(&all)
+        self.reset_worlds(&all)?;
+        self.now = self.download_f32(&self.out)?;
+        self.last.clone_from(&self.now);
+        Ok(())
     }
 
     /// Resets `worlds` to their tasks' next starts and observes them on the device.
@@ -395,6 +401,10 @@ impl<R: Runtime> GpuVecEnv<R> {
 
         let out = self.download_f32(&self.out)?;
         let t3 = Instant::now();
+        let ends = |i: usize| out[O_STRIDE * i + O_TERMINATED] != 0.0 || out[O_STRIDE * i + O_TRUNCATED] != 0.0;
+        // The ended episodes' last observations, before their resets overwrite them.
+        let last_obs = if (0..n).any(ends) { Some(self.download_f32(&self.obs)?) } else { None };
+        let per_env = self.rows * self.width;
         let mut to_reset = Vec::new();
         for (i, e) in self.envs.iter().enumerate() {
             let o = &out[O_STRIDE * i..O_STRIDE * (i + 1)];
@@ -414,6 +424,9 @@ impl<R: Runtime> GpuVecEnv<R> {
                 distances: o[O_DIST..O_DIST + e.goal_ids().len()].iter().map(|&x| x as f64).collect(),
                 normalized_distance: o[O_NORMALIZED] as f64,
                 instability: step.instability.clone(),
+                final_obs: last_obs
+                    .as_ref()
+                    .map_or_else(Vec::new, |all| all[per_env * i..per_env * i + e.obs().len()].iter().map(|&x| x as f64).collect()),
             });
             if self.ended[i].is_some() {
                 self.episodes[i] += 1;
@@ -424,13 +437,15 @@ impl<R: Runtime> GpuVecEnv<R> {
             }
             self.steps[i] = step;
         }
-        self.last = out;
         self.reset_worlds(&to_reset)?;
-        if !to_reset.is_empty() {
-            // A read waits for the queue, so the resets' kernels are timed
-            // here (the smallest buffer serves).
-            self.download_u32(&self.bad)?;
+        if to_reset.is_empty() {
+            self.now.clone_from(&out);
+        } else {
+            // The new episodes' first records (a read waits for the queue, so
+            // the resets' kernels are timed here).
+            self.now = self.download_f32(&self.out)?;
         }
+        self.last = out;
         let t4 = Instant::now();
         let t = &mut self.times;
         t.steps += 1;
@@ -472,6 +487,12 @@ impl<R: Runtime> GpuVecEnv<R> {
     /// step reached (before the resets of ended episodes).
     pub fn normalized_distances(&self) -> Vec<f64> {
         self.last.chunks(O_STRIDE).map(|o| o[O_NORMALIZED] as f64).collect()
+    }
+
+    /// The normalized distance of every environment's current state: after
+    /// an auto-reset, the new episode's start (as `EnvTask::normalized_distance`).
+    pub fn current_normalized_distances(&self) -> Vec<f64> {
+        self.now.chunks(O_STRIDE).map(|o| o[O_NORMALIZED] as f64).collect()
     }
 
     /// Per goal of environment `i`, its distance at the state the last step reached.
@@ -534,5 +555,65 @@ impl<R: Runtime> GpuVecEnv<R> {
     /// the edit with [`GpuVecEnv::step_rows`] as usual.
     pub fn physics_mut(&mut self) -> &mut GpuPhysics<R> {
         &mut self.physics
+    }
+}
+
+impl<R: Runtime> mxt_env::TaskBatch for GpuVecEnv<R> {
+    fn tasks(&self) -> &[EnvTask] {
+        &self.envs
+    }
+
+    fn set_fixed_goals(&mut self, fixed: bool) {
+        GpuVecEnv::set_fixed_goals(self, fixed);
+    }
+
+    fn reseed(&mut self, seed: u64) -> Result<()> {
+        GpuVecEnv::reseed(self, seed)
+    }
+
+    fn flat_obs(&self, out: &mut Vec<f64>) -> Result<()> {
+        let all = self.obs()?;
+        let per_env = self.rows * self.width;
+        out.clear();
+        for (i, e) in self.envs.iter().enumerate() {
+            out.extend(all[per_env * i..per_env * i + e.obs().len()].iter().map(|&x| x as f64));
+        }
+        Ok(())
+    }
+
+    fn step_flat(&mut self, actions: &[f64]) -> Result<Vec<Step>> {
+        let per_env = mxt_env::split_actions(&self.envs, actions)?;
+        let mut per_row = vec![0.0f32; self.envs.len() * self.rows];
+        for (i, (e, a)) in self.envs.iter().zip(&per_env).enumerate() {
+            for (&row, &x) in e.action_rows().iter().zip(a) {
+                per_row[i * self.rows + row] = x as f32;
+            }
+        }
+        Ok(self.step_rows(&per_row)?.to_vec())
+    }
+
+    fn ended(&self) -> &[Option<EpisodeEnd>] {
+        GpuVecEnv::ended(self)
+    }
+
+    fn normalized_distances(&self) -> Result<Vec<f64>> {
+        Ok(self.current_normalized_distances())
+    }
+
+    fn xipos_of(&self, bodies: &[usize]) -> Result<Vec<mxt_compiler::scene::Vec3>> {
+        let layout = self.physics.layout();
+        let mut all = vec![0.0; layout.len(Field::Xipos)];
+        self.physics.read(Field::Xipos, &mut all).map_err(device_err)?;
+        let mut out = Vec::with_capacity(self.envs.len() * bodies.len());
+        for (i, e) in self.envs.iter().enumerate() {
+            let world = &all[layout.range(Field::Xipos, i)];
+            for &b in bodies {
+                let p = world
+                    .get(3 * b..3 * b + 3)
+                    .ok_or_else(|| Error::invalid(format!("environment '{}'", e.name()), format!("no body {b}")))?;
+                out.push([p[0], p[1], p[2]]);
+            }
+        }
+        Ok(out)
     }
 }

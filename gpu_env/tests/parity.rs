@@ -131,6 +131,12 @@ impl Pair {
                         g.normalized_distance,
                         c.normalized_distance
                     );
+                    assert_eq!(g.final_obs.len(), c.final_obs.len(), "{when}: final observation of '{name}'");
+                    let (e, k) = worst(
+                        &g.final_obs.iter().map(|&x| x as f32).collect::<Vec<_>>(),
+                        &c.final_obs.iter().map(|&x| x as f32).collect::<Vec<_>>(),
+                    );
+                    assert!(e <= 2e-4, "{when}: final observation of '{name}' at {k}: error {e:.2e}");
                     assert_eq!(g.distances.len(), c.distances.len());
                     assert!(g.distances.iter().zip(&c.distances).all(|(&a, &b)| close(a, b)), "{when}: distances of '{name}'");
                 }

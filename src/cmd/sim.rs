@@ -160,9 +160,17 @@ impl Batch {
         }
     }
 
-    /// The batch behind the seam, owned (for a `VecEnv`).
-    pub fn into_physics(self) -> Box<dyn Physics> {
-        on_gpu!(self, g => Box::new(g) as Box<dyn Physics>, c => Box::new(c) as Box<dyn Physics>)
+    /// `tasks` (world `i` of this batch is task `i`'s model) stepped by the
+    /// task runtime of this simulator: the host's (`VecEnv`) over a CPU
+    /// batch, the device's (`GpuVecEnv`: actions, observations, rewards and
+    /// episode ends as kernels) over a GPU one.
+    pub fn into_task_batch(self, tasks: Vec<mxt_env::EnvTask>, seed: u64) -> anyhow::Result<Box<dyn mxt_env::TaskBatch>> {
+        Ok(match self {
+            Batch::Cpu(c) => Box::new(mxt_env::VecEnv::with_physics(tasks, Box::new(c), seed)?),
+            Batch::Wgpu(g) => Box::new(mxt_gpu_env::GpuVecEnv::new(tasks, g, seed)?),
+            #[cfg(feature = "cuda")]
+            Batch::Cuda(g) => Box::new(mxt_gpu_env::GpuVecEnv::new(tasks, g, seed)?),
+        })
     }
 
     pub fn physics(&self) -> &dyn Physics {

@@ -22,9 +22,9 @@ const TOY: &str = "toy:point_mass";
 pub struct Args {
     /// Environment name (catalogue or unimal), or `toy:point_mass`.
     pub env: String,
-    /// Simulator of the training rollouts (`--sim gpu`: the batch on the GPU,
-    /// the task runtime and the learner on the host); evaluations run on the
-    /// CPU simulator (f64) either way.
+    /// Simulator of the training rollouts (`--sim gpu`: physics and the task
+    /// runtime on the GPU, the learner where --backend says); evaluations run
+    /// on the CPU simulator (f64) either way.
     #[command(flatten)]
     pub sim: super::sim::SimArgs,
     /// Total environment steps (a resumed run trains up to this count).
@@ -235,9 +235,12 @@ mod sim {
                 SimEnvs::new(&scene, &cfg, c.num_envs)?
             }
             crate::cmd::sim::Sim::Gpu => {
-                let model = std::sync::Arc::new(mxt_sim::Model::from_scene(&scene)?);
-                let batch = crate::cmd::sim::Batch::gpu(args.sim.runtime()?, vec![model; c.num_envs])?;
-                SimEnvs::with_physics(&scene, &cfg, batch.into_physics())?
+                // The device task runtime: observations, rewards and episode
+                // ends are computed on the GPU; the learner gets their host copies.
+                let task = mxt_env::EnvTask::new(&scene, &cfg)?;
+                let models = vec![task.model_arc().clone(); c.num_envs];
+                let batch = crate::cmd::sim::Batch::gpu(args.sim.runtime()?, models)?;
+                SimEnvs::from_batch(batch.into_task_batch(vec![task; c.num_envs], 0)?)?
             }
         };
         let mut envs = envs.with_progress_reward(c.progress_reward).with_heading_reward(c.heading_reward)?.with_fixed_goals(c.fixed_goals);

@@ -27,7 +27,7 @@
 
 use mxt_compiler::scene::Scene;
 use mxt_compiler::{Error, Result};
-use mxt_env::{Env, EnvConfig, EnvTask, VecEnv};
+use mxt_env::{Env, EnvConfig, EnvTask, TaskBatch, VecEnv};
 use mxt_sim::physics::Physics;
 
 use super::{EnvStep, Envs};
@@ -37,10 +37,9 @@ pub const PPO_OBS_CONFIG: &str = "amorpheus";
 
 /// A batch of simulated environments seen as [`Envs`].
 pub struct SimEnvs {
-    vec: VecEnv,
+    vec: Box<dyn TaskBatch>,
     obs_dim: usize,
     action_dim: usize,
-    actions: Vec<Vec<f64>>,
     progress_reward: f64,
     /// [`VecEnv::set_fixed_goals`], kept across resets.
     fixed_goals: bool,
@@ -86,11 +85,16 @@ impl Heading {
         Ok(Heading { weight, root, child, goal })
     }
 
+    /// The bodies whose positions [`Heading::cosine`] reads, in its order.
+    fn bodies(&self) -> [usize; 3] {
+        [self.root, self.child, self.goal]
+    }
+
     /// Cosine between the root's heading and the direction to the goal, in
-    /// the ground plane (0 when either is degenerate).
-    fn cosine(&self, env: &EnvTask) -> f64 {
-        let p = |b: usize| env.bodies()[b].xipos;
-        let (root, child, goal) = (p(self.root), p(self.child), p(self.goal));
+    /// the ground plane (0 when either is degenerate), from the positions of
+    /// [`Heading::bodies`].
+    fn cosine(p: &[mxt_compiler::scene::Vec3]) -> f64 {
+        let (root, child, goal) = (p[0], p[1], p[2]);
         let (hx, hy) = (root[0] - child[0], root[1] - child[1]);
         let (gx, gy) = (goal[0] - root[0], goal[1] - root[1]);
         let norm = (hx * hx + hy * hy).sqrt() * (gx * gx + gy * gy).sqrt();
@@ -128,7 +132,14 @@ impl SimEnvs {
     }
 
     fn from_vec_env(vec: VecEnv) -> Result<SimEnvs> {
-        let envs = vec.envs();
+        SimEnvs::from_batch(Box::new(vec))
+    }
+
+    /// Any batch with auto-reset: a [`VecEnv`], or the device task runtime
+    /// (`mxt_gpu_env::GpuVecEnv`), which keeps observations, rewards and
+    /// episode ends on the GPU and hands the learner their host copies.
+    pub fn from_batch(vec: Box<dyn TaskBatch>) -> Result<SimEnvs> {
+        let envs = vec.tasks();
         let first = envs.first().ok_or_else(|| Error::invalid("PPO environments", "no environments"))?;
         let (obs_dim, action_dim) = (first.flat_obs().len(), first.action_dim());
         if let Some(e) = envs.iter().find(|e| e.flat_obs().len() != obs_dim || e.action_dim() != action_dim) {
@@ -142,19 +153,8 @@ impl SimEnvs {
                 ),
             ));
         }
-        let n = envs.len();
-        let distance = vec.envs().iter().map(EnvTask::normalized_distance).collect();
-        Ok(SimEnvs {
-            vec,
-            obs_dim,
-            action_dim,
-            actions: vec![vec![0.0; action_dim]; n],
-            progress_reward: 0.0,
-            fixed_goals: false,
-            distance,
-            heading: None,
-            heading_cos: Vec::new(),
-        })
+        let distance = vec.normalized_distances()?;
+        Ok(SimEnvs { vec, obs_dim, action_dim, progress_reward: 0.0, fixed_goals: false, distance, heading: None, heading_cos: Vec::new() })
     }
 
     /// Adds `w x (d_before - d_after)` (normalized distance) to every step's reward.
@@ -176,32 +176,31 @@ impl SimEnvs {
     /// docs) to every step's reward; `w = 0` turns it off. An error when the
     /// task's first goal is not measured from one body that has a child.
     pub fn with_heading_reward(mut self, w: f64) -> Result<SimEnvs> {
-        self.heading = if w == 0.0 { None } else { Some(Heading::of(self.vec.env(0), w)?) };
-        self.heading_cos = self.heading_cosines();
+        self.heading = if w == 0.0 { None } else { Some(Heading::of(&self.vec.tasks()[0], w)?) };
+        self.heading_cos = self.heading_cosines()?;
         Ok(self)
     }
 
-    fn heading_cosines(&self) -> Vec<f64> {
-        self.heading.map(|h| self.vec.envs().iter().map(|e| h.cosine(e)).collect()).unwrap_or_default()
+    fn heading_cosines(&self) -> Result<Vec<f64>> {
+        let Some(h) = self.heading else { return Ok(Vec::new()) };
+        Ok(self.vec.xipos_of(&h.bodies())?.chunks_exact(3).map(Heading::cosine).collect())
     }
 
     /// The simulator batch.
-    pub fn vec_env(&self) -> &VecEnv {
-        &self.vec
+    pub fn batch(&self) -> &dyn TaskBatch {
+        self.vec.as_ref()
     }
 
-    fn flat_obs(&self) -> Vec<f64> {
-        let mut out = Vec::with_capacity(self.vec.len() * self.obs_dim);
-        for e in self.vec.envs() {
-            out.extend_from_slice(e.flat_obs());
-        }
-        out
+    fn flat_obs(&self) -> Result<Vec<f64>> {
+        let mut out = Vec::with_capacity(self.vec.tasks().len() * self.obs_dim);
+        self.vec.flat_obs(&mut out)?;
+        Ok(out)
     }
 }
 
 impl Envs for SimEnvs {
     fn num_envs(&self) -> usize {
-        self.vec.len()
+        self.vec.tasks().len()
     }
 
     fn obs_dim(&self) -> usize {
@@ -213,42 +212,46 @@ impl Envs for SimEnvs {
     }
 
     fn episode_length(&self) -> Option<u64> {
-        self.vec.envs().iter().map(|e| u64::from(e.episode_length())).max()
+        self.vec.tasks().iter().map(|e| u64::from(e.episode_length())).max()
     }
 
     fn reset(&mut self, seed: u64) -> Result<Vec<f64>> {
         // A reset restores the model's reference state (mj_resetData), so
         // the batch's current state does not matter.
         self.vec.set_fixed_goals(self.fixed_goals);
-        self.vec.reseed(seed);
-        self.distance = self.vec.envs().iter().map(EnvTask::normalized_distance).collect();
-        self.heading_cos = self.heading_cosines();
-        Ok(self.flat_obs())
+        self.vec.reseed(seed)?;
+        self.distance = self.vec.normalized_distances()?;
+        self.heading_cos = self.heading_cosines()?;
+        self.flat_obs()
     }
 
     fn step(&mut self, actions: &[f64]) -> Result<EnvStep> {
-        let (n, a) = (self.vec.len(), self.action_dim);
+        let (n, a) = (self.num_envs(), self.action_dim);
         if actions.len() != n * a {
             return Err(Error::invalid("PPO environments", format!("{} actions for {n} environments of {a}", actions.len())));
         }
-        for (dst, src) in self.actions.iter_mut().zip(actions.chunks_exact(a)) {
-            dst.copy_from_slice(src);
-        }
-        let steps = self.vec.step(&self.actions)?.to_vec();
-        let mut out =
-            EnvStep { obs: self.flat_obs(), reward: vec![0.0; n], done: vec![false; n], truncated: vec![false; n], distance: vec![0.0; n] };
+        let steps = self.vec.step_flat(actions)?;
+        let mut out = EnvStep {
+            obs: self.flat_obs()?,
+            reward: vec![0.0; n],
+            done: vec![false; n],
+            truncated: vec![false; n],
+            distance: vec![0.0; n],
+        };
+        let current = self.vec.normalized_distances()?;
+        let cosines = self.heading_cosines()?;
         for (i, s) in steps.iter().enumerate() {
             let ended = self.vec.ended()[i].as_ref();
             out.done[i] = ended.is_some() || s.terminated || s.truncated;
             out.truncated[i] = out.done[i] && !s.terminated;
-            let now = self.vec.env(i).normalized_distance();
+            let now = current[i];
             out.distance[i] = ended.map_or(now, |end| end.normalized_distance);
             // A diverged step has no meaningful distance; it earns no progress.
             let progress = if out.distance[i].is_finite() { self.distance[i] - out.distance[i] } else { 0.0 };
             out.reward[i] = s.reward + self.progress_reward * progress;
             self.distance[i] = now;
             if let Some(h) = self.heading {
-                let cos = h.cosine(self.vec.env(i));
+                let cos = cosines[i];
                 // A diverged step always ends its episode, so it earns nothing here either.
                 if !out.done[i] {
                     out.reward[i] += h.weight * (cos - self.heading_cos[i]) / 2.0;
@@ -278,7 +281,7 @@ mod tests {
         let (mut plain, mut shaped) = (envs(0.0), envs(50.0));
         plain.reset(7).unwrap();
         shaped.reset(7).unwrap();
-        let mut before: Vec<f64> = shaped.vec_env().envs().iter().map(EnvTask::normalized_distance).collect();
+        let mut before: Vec<f64> = shaped.batch().normalized_distances().unwrap();
         let actions: Vec<f64> = (0..2 * plain.action_dim()).map(|k| ((k as f64) * 0.7).sin()).collect();
         let (mut moved, mut ends) = (0.0, 0);
         for _ in 0..20 {
@@ -291,7 +294,7 @@ mod tests {
                 moved += gained.abs();
                 ends += usize::from(b.done[i]);
             }
-            before = shaped.vec_env().envs().iter().map(EnvTask::normalized_distance).collect();
+            before = shaped.batch().normalized_distances().unwrap();
         }
         assert!(moved > 0.0, "the actions never changed the distance, so the test checks nothing");
         assert!(ends >= 4, "expected episode ends within 20 steps of 6-step episodes, saw {ends}");
@@ -307,11 +310,11 @@ mod tests {
         let mut shaped = SimEnvs::from_envs(vec![env; 2]).unwrap().with_heading_reward(40.0).unwrap();
         let h = shaped.heading.expect("heading on");
         // The worm's root is torso_0 and its heading points away from torso_1.
-        assert_eq!(shaped.vec_env().env(0).model().body_id("torso_0"), Some(h.root));
-        assert_eq!(shaped.vec_env().env(0).model().body_id("torso_1"), Some(h.child));
+        assert_eq!(shaped.batch().tasks()[0].model().body_id("torso_0"), Some(h.root));
+        assert_eq!(shaped.batch().tasks()[0].model().body_id("torso_1"), Some(h.child));
         plain.reset(3).unwrap();
         shaped.reset(3).unwrap();
-        let cosines = |e: &SimEnvs| -> Vec<f64> { e.vec_env().envs().iter().map(|x| h.cosine(x)).collect() };
+        let cosines = |e: &SimEnvs| -> Vec<f64> { e.batch().xipos_of(&h.bodies()).unwrap().chunks_exact(3).map(Heading::cosine).collect() };
         let mut before = cosines(&shaped);
         let (mut turned, mut ends) = (0.0, 0);
         for k in 0..30 {
