@@ -39,7 +39,7 @@ enum Command {
     PolicyParity(cmd::policy_parity::Args),
     /// Behaviour cloning of an MTG policy (CPU, or GPU with `--backend wgpu`): checkpoints, metrics CSV, loss curve.
     TrainBc(Box<cmd::train_bc::Args>),
-    /// Train a PPO expert for one environment (CPU): resumable checkpoint, learning curve CSV + PNG.
+    /// Train a PPO expert for one environment or a division's (CPU or GPU): resumable checkpoints, learning curves CSV + PNG.
     TrainExpert(Box<cmd::train_expert::Args>),
     /// Run episodes under a policy and record them to an MCAP file (Foxglove, datasets).
     Rollout(Box<cmd::rollout::Args>),

@@ -280,3 +280,58 @@ fn ppo_environments_on_the_device_task_runtime_match_the_host_ones() {
     assert!(ends >= 6, "expected auto-resets within 12 steps of 5-step episodes, saw {ends}");
     close(&gpu.reset(3).unwrap(), &cpu.reset(3).unwrap(), 2e-4, "observations after a reseed");
 }
+
+/// `train-expert --division` on the GPU: every environment's expert in its
+/// own directory, two processes at a time, division.json with each state;
+/// a second call resumes (re-reports finished runs); a time limit already
+/// spent starts nothing; a failing child fails the call and is listed.
+#[test]
+fn train_expert_trains_a_division_on_the_gpu() {
+    let out = tmp("division_gpu");
+    let _ = std::fs::remove_dir_all(&out);
+    let division = "code_ant_reach_zs_5_train";
+    let envs: Vec<String> = String::from_utf8(ok(mxt().args(["list", "--division", division]).output().unwrap(), "mxt list").stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(envs.len(), 4, "{envs:?}");
+    let base = ["train-expert", "--division", division, "--jobs", "2", "--sim", "gpu", "--num-envs", "4", "--batch-size", "4"];
+    let common = ["--minibatches", "1", "--steps", "20", "--eval-episodes", "2"];
+    let table = |dir: &Path| -> Value { serde_json::from_slice(&std::fs::read(dir.join("division.json")).unwrap()).unwrap() };
+    let run = ok(mxt().args(base).args(common).arg("--out").arg(&out).output().unwrap(), "train-expert --division");
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(text.contains("4 done"), "{text}");
+    let t = table(&out);
+    for (e, name) in t["environments"].as_array().unwrap().iter().zip(&envs) {
+        assert_eq!(e["env"], name.as_str());
+        assert_eq!(e["status"], "done", "{e}");
+        assert_eq!(e["env_steps"], 20, "{e}");
+        assert!(e["final_distance"].as_f64().is_some_and(f64::is_finite), "{e}");
+        for f in ["expert.mxtppo", "policy.mxtexp", "learning.csv", "train.log"] {
+            assert!(out.join(name).join(f).exists(), "{name}/{f} missing");
+        }
+    }
+    // Resumed: the runs are at --steps, so nothing trains again.
+    let again = ok(mxt().args(base).args(common).arg("--out").arg(&out).output().unwrap(), "train-expert --division, again");
+    assert!(String::from_utf8_lossy(&again.stdout).contains("4 done"));
+    assert_eq!(std::fs::read_to_string(out.join(&envs[0]).join("learning.csv")).unwrap().lines().count(), 2, "one update, not two");
+
+    let late = tmp("division_late");
+    let _ = std::fs::remove_dir_all(&late);
+    let none = ok(
+        mxt().args(base).args(common).args(["--time-limit", "0"]).arg("--out").arg(&late).output().unwrap(),
+        "train-expert --division --time-limit 0",
+    );
+    assert!(String::from_utf8_lossy(&none.stdout).contains("4 waiting"));
+    assert!(table(&late)["environments"].as_array().unwrap().iter().all(|e| e["status"] == "waiting"));
+
+    let bad = tmp("division_bad");
+    let _ = std::fs::remove_dir_all(&bad);
+    let failed = mxt().args(base).args(common).args(["--activation", "nope"]).arg("--out").arg(&bad).output().unwrap();
+    assert!(!failed.status.success());
+    assert!(String::from_utf8_lossy(&failed.stderr).contains("4 of 4 trainings failed"), "{}", String::from_utf8_lossy(&failed.stderr));
+    let e = &table(&bad)["environments"][0];
+    assert_eq!(e["status"], "failed");
+    assert!(e["error"].as_str().unwrap().contains("activation"), "{e}");
+}

@@ -17,4 +17,5 @@ pub mod rollout;
 pub mod sim;
 pub mod step;
 pub mod train_bc;
+pub mod train_division;
 pub mod train_expert;

@@ -21,7 +21,17 @@ const TOY: &str = "toy:point_mass";
 #[derive(clap::Args)]
 pub struct Args {
     /// Environment name (catalogue or unimal), or `toy:point_mass`.
-    pub env: String,
+    #[arg(required_unless_present = "division")]
+    pub env: Option<String>,
+    /// Train the expert of every environment of this division instead, each
+    /// in `--out/ENV` by its own `mxt train-expert` process (`--jobs` at a
+    /// time, sharing the GPU with `--sim gpu`); resumes finished and
+    /// interrupted runs; `--time-limit` bounds the whole call.
+    #[arg(long, conflicts_with = "env")]
+    pub division: Option<String>,
+    /// With `--division`: trainings running at once.
+    #[arg(long, default_value_t = 1, requires = "division")]
+    pub jobs: usize,
     /// Simulator of the training rollouts (`--sim gpu`: physics and the task
     /// runtime on the GPU, the learner where --backend says); evaluations run
     /// on the CPU simulator (f64) either way.
@@ -164,7 +174,7 @@ fn options(args: &Args) -> RunOptions {
 }
 
 fn train<E: Envs>(train: &mut E, eval: &mut E, c: &PpoConfig, args: &Args) -> anyhow::Result<RunSummary> {
-    let info = serde_json::json!({ "env": args.env });
+    let info = serde_json::json!({ "env": args.env_name() });
     match BackendKind::parse(&args.backend)? {
         BackendKind::NdArray => Ok(run_ppo::<CpuTrain, E, E>(train, Some(eval), c, info, &args.out, &options(args), &Default::default())?),
         BackendKind::Wgpu => train_wgpu(train, eval, c, info, args),
@@ -184,8 +194,18 @@ fn train_wgpu<E: Envs>(_: &mut E, _: &mut E, _: &PpoConfig, _: serde_json::Value
     anyhow::bail!("the wgpu backend is not built")
 }
 
+impl Args {
+    /// The environment of a single run (clap requires it without `--division`).
+    pub fn env_name(&self) -> &str {
+        self.env.as_deref().unwrap_or_default()
+    }
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     BackendKind::parse(&args.backend)?.require()?;
+    if let Some(division) = &args.division {
+        return super::train_division::run(division, &args);
+    }
     let mut c = config(&args)?;
     let ckpt = RunFiles::in_dir(&args.out).checkpoint;
     if args.resume && ckpt.exists() {
@@ -193,7 +213,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let (stored, _) = Ppo::<CpuTrain>::info_of(&ckpt)?;
         c = PpoConfig { total_steps: args.steps, heading_reward: args.heading_reward.unwrap_or(stored.heading_reward), ..stored };
     }
-    let summary = if args.env == TOY {
+    let summary = if args.env_name() == TOY {
         let mut envs = PointMass::new(c.num_envs, args.toy_horizon);
         let mut eval = PointMass::new(c.eval_episodes, args.toy_horizon);
         train(&mut envs, &mut eval, &c, &args)?
@@ -208,7 +228,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .unwrap_or_else(|| "no evaluation".into());
     println!(
         "trained {} for {} env steps ({} updates): {eval}; {:.0} env steps/s in rollouts, {:.1} s of updates; wrote {}",
-        args.env,
+        args.env_name(),
         summary.env_steps,
         summary.updates,
         summary.rollout_steps_per_s,
@@ -227,7 +247,7 @@ mod sim {
     /// A catalogue or unimal environment, observed as the original's PPO
     /// (`amorpheus`, no history, the task's frame skip).
     pub fn train_sim(c: &PpoConfig, args: &Args) -> anyhow::Result<RunSummary> {
-        let scene = mxt_unimal::env_scene(&args.env)?;
+        let scene = mxt_unimal::env_scene(args.env_name())?;
         let cfg = EnvConfig { obs: PPO_OBS_CONFIG.to_string(), history: 1, frame_skip: 0 };
         let envs = match args.sim.sim {
             crate::cmd::sim::Sim::Cpu => {
