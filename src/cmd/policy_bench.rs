@@ -110,9 +110,9 @@ fn time_backend(
 ) -> anyhow::Result<(String, Throughput)> {
     match b {
         BackendKind::NdArray => {
-            // burn-ndarray is built without its `multi-threads` feature here.
+            // burn-ndarray's `multi-threads`: matmuls on rayon's pool.
             let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-            let label = format!("CPU (ndarray f32, one thread; {cores} cores present)");
+            let label = format!("CPU (ndarray f32, {} threads; {cores} cores present)", rayon::current_num_threads());
             Ok((label, measure_throughput::<CpuTrain>(config, options, data, warmup, steps, &Default::default())?))
         }
         BackendKind::Wgpu => time_wgpu(config, options, data, warmup, steps),
