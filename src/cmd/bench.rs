@@ -43,6 +43,8 @@ pub enum What {
     Step(step::StepArgs),
     /// Training samples/s of a policy (Transformer MTG v2, batch 256) on each built backend.
     Policy(crate::cmd::policy_bench::Args),
+    /// SGD samples/s of PPO updates of the expert networks (synthetic rollouts) on each built backend.
+    PpoUpdate(crate::cmd::ppo_bench::Args),
     /// Control steps/s of a VecEnv of mixed environments (`mxt_env`; module bench_envs).
     Envs(crate::cmd::bench_envs::EnvsArgs),
     /// World-steps/s of the GPU backend per environment and mixed division batch, against the CPU backend (and MuJoCo Warp, MJX).
@@ -67,6 +69,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         What::Compile(a) => run_compile(a),
         What::Step(a) => step::run_step(a),
         What::Policy(a) => crate::cmd::policy_bench::run(a),
+        What::PpoUpdate(a) => crate::cmd::ppo_bench::run(a),
         What::Envs(a) => crate::cmd::bench_envs::run(a),
         What::Gpu(a) => gpu::run(*a),
     }

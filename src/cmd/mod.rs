@@ -12,6 +12,7 @@ pub mod list;
 pub mod parity;
 pub mod pipeline;
 pub mod policy_bench;
+pub mod ppo_bench;
 pub mod policy_parity;
 pub mod rollout;
 pub mod sim;

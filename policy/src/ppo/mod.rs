@@ -8,6 +8,7 @@
 //! with flat observations), so it runs on the toy tasks of [`toy`] as well
 //! as on the simulator's environments.
 //!
+//! - [`bench`]: PPO updates timed on synthetic rollouts (`mxt bench ppo-update`).
 //! - [`dist`]: the tanh-Gaussian (Brax's `NormalTanhDistribution`).
 //! - [`network`]: the actor-critic MLPs.
 //! - [`normalizer`]: running observation statistics.
@@ -17,6 +18,7 @@
 //! - [`toy`]: a 2-D point mass that must reach a random goal.
 //! - [`sim`]: the simulator's `VecEnv` as [`Envs`].
 
+pub mod bench;
 pub mod dist;
 pub mod eval;
 pub mod gae;
