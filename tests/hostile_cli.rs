@@ -287,6 +287,10 @@ fn training_and_data_commands_survive_corrupt_files() {
         ),
         ("gpu bench missing python", vec!["bench", "gpu", "--envs", "ant_reach_4", "--worlds", "8", "--peer-python", "no-such-python"]),
         ("gpu bench bad runtime", vec!["bench", "gpu", "--envs", "ant_reach_4", "--gpu-runtime", "metal"]),
+        ("ppo-update bench zero updates", vec!["bench", "ppo-update", "--updates", "0", "--backends", "ndarray"]),
+        ("ppo-update bench unknown preset", vec!["bench", "ppo-update", "--preset", "tpu", "--backends", "ndarray"]),
+        ("ppo-update bench unknown env", vec!["bench", "ppo-update", "--env", "nope_reach_3", "--backends", "ndarray"]),
+        ("ppo-update bench unknown backend", vec!["bench", "ppo-update", "--backends", "torch"]),
         ("unknown flag", vec!["eval", "--frobnicate"]),
         ("unknown command", vec!["frobnicate"]),
     ];

@@ -221,3 +221,17 @@ fn kept_expert_policy_files_collect_datasets() {
     assert!(!file(&a).is_empty() && file(&a) == file(&b), "datasets from the kept policy file differ between runs");
     std::fs::remove_dir_all(root).unwrap();
 }
+
+#[test]
+fn ppo_update_bench_prints_a_reproducible_digest() {
+    let run = || {
+        let out = ok(&["bench", "ppo-update", "--preset", "cpu", "--backends", "ndarray", "--warmup", "0", "--updates", "1"]);
+        let line =
+            out.lines().find(|l| l.trim_start().starts_with("ndarray")).unwrap_or_else(|| panic!("no ndarray line in:\n{out}")).to_string();
+        assert!(out.contains("190 observations and 8 actions (ant_reach_4)") && line.contains("SGD samples/s"), "{out}");
+        line.split("params digest ").nth(1).and_then(|s| s.get(..16)).unwrap_or_default().to_string()
+    };
+    let digest = run();
+    assert_eq!(digest.len(), 16);
+    assert_eq!(digest, run());
+}

@@ -84,8 +84,13 @@ pub fn gpu_device() -> Result<(burn::backend::wgpu::WgpuDevice, String)> {
     let described = SETUP.get_or_init(|| {
         let device = WgpuDevice::DefaultDevice;
         // wgpu's adapter request panics when there is none; that is a missing
-        // driver, reported as an error rather than a crash.
-        std::panic::catch_unwind(|| init_setup::<AutoGraphicsApi>(&device, Default::default()))
+        // driver, reported as an error rather than a crash, so the process's
+        // panic hook (mxt's says "internal error") stays quiet meanwhile.
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        let setup = std::panic::catch_unwind(|| init_setup::<AutoGraphicsApi>(&device, Default::default()));
+        std::panic::set_hook(hook);
+        setup
             .map(|setup| {
                 let info = setup.adapter.get_info();
                 format!("{} ({:?}, {:?}, driver {} {})", info.name, info.device_type, info.backend, info.driver, info.driver_info)

@@ -345,3 +345,18 @@ fn fixed_goals_keep_the_reset_seed() {
     assert_eq!(fixed.reset_seed(0), drawn.reset_seed(0));
     assert_ne!(drawn.reset_seed(0), drawn.reset_seed(40));
 }
+
+#[test]
+fn timed_updates_are_deterministic_and_seeded() {
+    use mxt_policy::ppo::bench::time_updates;
+    let run = |seed| {
+        let mut c = toy_config(seed);
+        (c.num_envs, c.batch_size, c.num_minibatches) = (8, 8, 2);
+        time_updates::<CpuTrain>(c, 6, 2, 1, 1, &Default::default()).unwrap()
+    };
+    let (a, b, other) = (run(3), run(3), run(4));
+    assert_eq!(a.digest, b.digest);
+    assert_eq!(a.loss, b.loss);
+    assert_ne!(a.digest, other.digest);
+    assert!(a.sgd_samples_per_s > 0.0 && (0.0..=1.0).contains(&a.loss.clip_fraction) && a.loss.value_loss.is_finite());
+}

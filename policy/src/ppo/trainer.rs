@@ -17,7 +17,8 @@ use std::time::Instant;
 
 use burn::module::AutodiffModule;
 use burn::tensor::backend::AutodiffBackend;
-use burn::tensor::{ElementConversion, Tensor, TensorData};
+use burn::tensor::backend::Backend;
+use burn::tensor::{Int, Tensor, TensorData};
 use mxt_compiler::atomic::write_atomic;
 use mxt_compiler::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -143,8 +144,50 @@ fn check_step(s: &EnvStep, n: usize, d: usize) -> Result<()> {
     Ok(())
 }
 
-fn scalar<B: burn::tensor::backend::Backend>(t: Tensor<B, 1>) -> f64 {
-    f64::from(t.into_scalar().elem::<f32>())
+/// The loss terms [`Ppo::sgd_step`] returns per step.
+const STAT_TERMS: usize = 5;
+
+/// One update's data on the learner's device (see [`Ppo::upload`]).
+struct DeviceRollout<B: Backend> {
+    /// Normalized observations, `seqs * (t + 1) x obs_dim`.
+    obs: Tensor<B, 2>,
+    /// Pre-tanh actions, `seqs * t x action_dim`.
+    raw: Tensor<B, 2>,
+    /// Behaviour log-probabilities, `seqs * t`.
+    logp: Tensor<B, 1>,
+}
+
+/// The f32 bounds that count a ratio as clipped exactly as comparing it in
+/// f64 with `1 -+ eps` does: `x < 1 - eps` iff `x <= lo`, `x > 1 + eps` iff `x >= hi`.
+fn clip_bounds_f32(eps: f64) -> (f32, f32) {
+    let (lo, hi) = (1.0 - eps, 1.0 + eps);
+    let (l, h) = (lo as f32, hi as f32);
+    (if f64::from(l) < lo { l } else { l.next_down() }, if f64::from(h) > hi { h } else { h.next_up() })
+}
+
+/// The update's mean loss terms from each step's [`STAT_TERMS`] values,
+/// read from the device at once; `samples` per step for the clip fraction.
+fn loss_stats<B: Backend>(steps: Vec<Tensor<B, 1>>, samples: usize) -> LossStats {
+    if steps.is_empty() {
+        return LossStats::default();
+    }
+    let k = steps.len() as f64;
+    let all = Tensor::cat(steps, 0).into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default();
+    let mut sum = LossStats::default();
+    for v in all.chunks_exact(STAT_TERMS).map(|v| v.iter().map(|&x| f64::from(x)).collect::<Vec<_>>()) {
+        sum.policy_loss += v[0];
+        sum.value_loss += v[1];
+        sum.entropy += v[2];
+        sum.approx_kl += -v[3];
+        sum.clip_fraction += v[4] / samples.max(1) as f64;
+    }
+    LossStats {
+        policy_loss: sum.policy_loss / k,
+        value_loss: sum.value_loss / k,
+        entropy: sum.entropy / k,
+        approx_kl: sum.approx_kl / k,
+        clip_fraction: sum.clip_fraction / k,
+    }
 }
 
 impl<B: AutodiffBackend> Ppo<B> {
@@ -312,30 +355,42 @@ impl<B: AutodiffBackend> Ppo<B> {
         Ok(r)
     }
 
-    /// One Adam step on sequences `idx` of `r`.
-    fn sgd_step(&mut self, r: &Rollout, idx: &[usize]) -> LossStats {
-        let (d, a, t_len) = (self.obs_dim, self.action_dim, r.t);
+    /// The rollout on the learner's device, observations normalized once
+    /// (the normalizer is fixed during an update's SGD, and normalizing is
+    /// element-wise, so each minibatch's rows are the same bits as when it
+    /// was normalized alone); minibatches are gathered there.
+    fn upload(&self, r: &Rollout) -> DeviceRollout<B::InnerBackend> {
+        let (d, a, t_len, dev) = (self.obs_dim, self.action_dim, r.t, &self.device);
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        DeviceRollout {
+            obs: Tensor::from_data(TensorData::new(self.normalizer.apply(&r.obs), [r.seqs * (t_len + 1), d]), dev),
+            raw: Tensor::from_data(TensorData::new(f32s(&r.raw), [r.seqs * t_len, a]), dev),
+            logp: Tensor::from_data(TensorData::new(f32s(&r.logp), [r.seqs * t_len]), dev),
+        }
+    }
+
+    /// One Adam step on sequences `idx` of `r` (`dr` on the device). Returns
+    /// the step's loss terms on the device, to be read once per update
+    /// ([`STAT_TERMS`] values: policy loss, value loss, entropy, mean log
+    /// ratio, clipped samples).
+    fn sgd_step(&mut self, r: &Rollout, dr: &DeviceRollout<B::InnerBackend>, idx: &[usize]) -> Tensor<B::InnerBackend, 1> {
+        let (t_len, dev) = (r.t, &self.device);
         let b = idx.len();
         let c = self.config.clone();
-        let mut obs_all = Vec::with_capacity(b * (t_len + 1) * d);
-        let mut obs_pol = Vec::with_capacity(b * t_len * d);
-        let mut raw = Vec::with_capacity(b * t_len * a);
-        let mut old = Vec::with_capacity(b * t_len);
-        for &s in idx {
-            let o = &r.obs[s * (t_len + 1) * d..(s + 1) * (t_len + 1) * d];
-            obs_all.extend_from_slice(o);
-            obs_pol.extend_from_slice(&o[..t_len * d]);
-            raw.extend(r.raw[s * t_len * a..(s + 1) * t_len * a].iter().map(|&x| x as f32));
-            old.extend(r.logp[s * t_len..(s + 1) * t_len].iter().map(|&x| x as f32));
-        }
-        let eps: Vec<f32> = (0..b * t_len * a).map(|_| self.rng.normal() as f32).collect();
-        let dev = &self.device;
-        let obs_all = Tensor::<B, 2>::from_data(TensorData::new(self.normalizer.apply(&obs_all), [b * (t_len + 1), d]), dev);
-        let obs_pol = Tensor::<B, 2>::from_data(TensorData::new(self.normalizer.apply(&obs_pol), [b * t_len, d]), dev);
-        let raw = Tensor::<B, 2>::from_data(TensorData::new(raw, [b * t_len, a]), dev);
-        let old_t = Tensor::<B, 1>::from_data(TensorData::new(old.clone(), [b * t_len]), dev);
-        let eps = Tensor::<B, 2>::from_data(TensorData::new(eps, [b * t_len, a]), dev);
+        let rows = |per_seq: usize, take: usize| {
+            let at: Vec<i64> = idx.iter().flat_map(|&s| (0..take).map(move |k| (s * per_seq + k) as i64)).collect();
+            Tensor::<B::InnerBackend, 1, Int>::from_data(TensorData::new(at, [b * take]), dev)
+        };
+        let (all_rows, pol_rows, step_rows) = (rows(t_len + 1, t_len + 1), rows(t_len + 1, t_len), rows(t_len, t_len));
+        let obs_all = Tensor::<B, 2>::from_inner(dr.obs.clone().select(0, all_rows));
+        let obs_pol = Tensor::<B, 2>::from_inner(dr.obs.clone().select(0, pol_rows));
+        let raw = Tensor::<B, 2>::from_inner(dr.raw.clone().select(0, step_rows.clone()));
+        let old_t = Tensor::<B, 1>::from_inner(dr.logp.clone().select(0, step_rows));
+        let eps: Vec<f32> = (0..b * t_len * self.action_dim).map(|_| self.rng.normal() as f32).collect();
+        let eps = Tensor::<B, 2>::from_data(TensorData::new(eps, [b * t_len, self.action_dim]), dev);
 
+        // GAE stays on the host, in f64, from the current value network's
+        // outputs (the one read of the step).
         let values = self.net.value(obs_all);
         let host_values: Vec<f64> =
             values.clone().into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default().into_iter().map(f64::from).collect();
@@ -371,15 +426,10 @@ impl<B: AutodiffBackend> Ppo<B> {
         let value_loss = (vs - baseline).powi_scalar(2).mean().mul_scalar(c.value_cost);
         let loss = policy_loss.clone() + value_loss.clone() - entropy.clone().mul_scalar(c.entropy_cost);
 
-        let host_rho = rho.into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default();
-        let clipped = host_rho.iter().filter(|&&x| f64::from(x) < 1.0 - c.clip_epsilon || f64::from(x) > 1.0 + c.clip_epsilon).count();
-        let stats = LossStats {
-            policy_loss: scalar(policy_loss),
-            value_loss: scalar(value_loss),
-            entropy: scalar(entropy),
-            approx_kl: -scalar(log_ratio.mean()),
-            clip_fraction: clipped as f64 / host_rho.len().max(1) as f64,
-        };
+        let (lo, hi) = clip_bounds_f32(c.clip_epsilon);
+        let rho = rho.inner();
+        let clipped = rho.clone().lower_equal_elem(lo).float().sum() + rho.greater_equal_elem(hi).float().sum();
+        let stats = Tensor::cat(vec![policy_loss.inner(), value_loss.inner(), entropy.inner(), log_ratio.inner().mean(), clipped], 0);
         let grads = loss.backward();
         let (net, _) = self.adam.step(self.net.clone(), &grads);
         self.net = net;
@@ -399,32 +449,19 @@ impl<B: AutodiffBackend> Ppo<B> {
             let acting: Vec<f64> = r.obs.chunks_exact((r.t + 1) * d).flat_map(|seq| seq[..r.t * d].iter().copied()).collect();
             self.normalizer.update(&acting);
         }
-        let mut sum = LossStats::default();
-        let mut count = 0.0;
+        let dr = self.upload(&r);
         let bsz = self.config.batch_size;
+        let mut steps = Vec::new();
         for _ in 0..self.config.update_epochs {
             let mut perm: Vec<usize> = (0..r.seqs).collect();
             for i in (1..perm.len()).rev() {
                 perm.swap(i, self.rng.below(i + 1));
             }
             for mb in perm.chunks_exact(bsz) {
-                let s = self.sgd_step(&r, mb);
-                sum.policy_loss += s.policy_loss;
-                sum.value_loss += s.value_loss;
-                sum.entropy += s.entropy;
-                sum.approx_kl += s.approx_kl;
-                sum.clip_fraction += s.clip_fraction;
-                count += 1.0;
+                steps.push(self.sgd_step(&r, &dr, mb));
             }
         }
-        let k: f64 = f64::max(count, 1.0);
-        let loss = LossStats {
-            policy_loss: sum.policy_loss / k,
-            value_loss: sum.value_loss / k,
-            entropy: sum.entropy / k,
-            approx_kl: sum.approx_kl / k,
-            clip_fraction: sum.clip_fraction / k,
-        };
+        let loss = loss_stats(steps, bsz * r.t);
         self.update += 1;
         Ok(UpdateRecord { update: self.update, env_steps: self.env_steps, episodes, loss, rollout_s, sgd_s: t1.elapsed().as_secs_f64() })
     }
@@ -907,4 +944,28 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
     let json = serde_json::to_string_pretty(&summary).map_err(|e| Error::invalid("summary", e.to_string()))?;
     write_atomic(&files.summary, format!("{json}\n").as_bytes())?;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::clip_bounds_f32;
+
+    #[test]
+    fn clip_bounds_count_ratios_as_the_f64_comparison_does() {
+        for eps in [0.3, 0.2, 0.1, 0.25, 1e-3, 0.5] {
+            let (lo, hi) = (1.0 - eps, 1.0 + eps);
+            let (l, h) = clip_bounds_f32(eps);
+            for centre in [lo as f32, hi as f32, l, h] {
+                let mut x = centre;
+                for _ in 0..4 {
+                    x = x.next_down();
+                }
+                for _ in 0..9 {
+                    assert_eq!(f64::from(x) < lo, x <= l, "eps {eps}, x {x:e} against 1 - eps");
+                    assert_eq!(f64::from(x) > hi, x >= h, "eps {eps}, x {x:e} against 1 + eps");
+                    x = x.next_up();
+                }
+            }
+        }
+    }
 }
