@@ -45,6 +45,8 @@ enum Command {
     Rollout(Box<cmd::rollout::Args>),
     /// Evaluate a policy on a division: normalized final distance and success rate per environment.
     Eval(cmd::eval::Args),
+    /// Redraw the chart of training run directories from their CSV (learning.png, loss.png).
+    Plot(cmd::plot::Args),
     /// Record expert datasets of a division for distillation (one MCAP file per environment and observation config).
     Collect(Box<cmd::collect::Args>),
     /// The whole protocol, resumable: compile, experts, datasets, distillation, evaluation, report.md.
@@ -82,6 +84,7 @@ fn main() -> ExitCode {
         Command::TrainExpert(args) => cmd::train_expert::run(*args),
         Command::Rollout(args) => cmd::rollout::run(*args),
         Command::Eval(args) => cmd::eval::run(args),
+        Command::Plot(args) => cmd::plot::run(args),
         Command::Collect(args) => cmd::collect::run(*args),
         Command::Pipeline(args) => cmd::pipeline::run(args),
     };

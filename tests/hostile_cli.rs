@@ -249,7 +249,15 @@ fn training_and_data_commands_survive_corrupt_files() {
     let t = mcap_head.to_str().expect("utf-8");
     let preset = write(&dir, "bad.toml", "[[stage]]\nname = 3\nenvs = [\"ant_reach_9\"]\n");
     let p = preset.to_str().expect("utf-8");
+    let bad_run = dir.join("bad-run");
+    std::fs::create_dir_all(&bad_run).unwrap();
+    write(&bad_run, "learning.csv", "update,env_steps\n1,x,3\n");
+    let r = bad_run.to_str().expect("utf-8");
+    let d = dir.to_str().expect("utf-8");
     let runs: Vec<(&str, Vec<&str>)> = vec![
+        ("plot missing dir", vec!["plot", "no-such-run"]),
+        ("plot dir without csv", vec!["plot", d]),
+        ("plot corrupt csv", vec!["plot", r]),
         ("unknown env", vec!["compile", "ant_reech_3", "--out", o]),
         ("no env", vec!["compile", "--out", o]),
         ("unknown division", vec!["list", "--division", "nope"]),

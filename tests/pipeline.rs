@@ -235,3 +235,13 @@ fn ppo_update_bench_prints_a_reproducible_digest() {
     assert_eq!(digest.len(), 16);
     assert_eq!(digest, run());
 }
+
+#[test]
+fn plot_redraws_a_kept_expert_curve() {
+    let dir = tmp("plot");
+    let kept = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("docs/experts/ant_reach_4/learning.csv");
+    std::fs::copy(kept, dir.join("learning.csv")).unwrap();
+    let out = ok(&["plot", dir.to_str().unwrap(), "--title", "ant_reach_4"]);
+    assert!(out.contains("learning.png") && is_png(&dir.join("learning.png")), "{out}");
+    assert!(!mxt(&["plot", dir.join("nowhere").to_str().unwrap()]).status.success());
+}

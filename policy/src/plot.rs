@@ -1,54 +1,282 @@
-//! The loss-curve PNG. plotters is built without its `ttf` feature (it needs
-//! system fonts), so the picture has no text: training loss (blue) and
-//! held-out loss (red) against the step, log10 loss on the y axis, grey
-//! grid lines at each power of ten of the loss and at each tenth of the run.
-//! The numbers are in metrics.csv.
+//! The PNG charts mxt writes (learning curves, BC losses, report charts):
+//! a title, labelled axes with tick values, a legend, and curves or bars.
+//! Text is drawn with DejaVu Sans compiled into the program (the `dejavu`
+//! crate through plotters' `ab_glyph` feature), so no system font is needed.
+//!
+//! Log-scale charts plot `log10(y)` on a linear axis whose ticks read as
+//! powers of ten, which keeps one chart type for both scales.
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use mxt_compiler::atomic::write_atomic;
 use mxt_compiler::{Error, Result};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
-const W: u32 = 800;
-const H: u32 = 500;
+/// Picture size in pixels.
+pub const W: u32 = 960;
+pub const H: u32 = 600;
+const FONT: &str = "sans-serif";
 
-/// Renders curves of `(step, loss)` points to PNG bytes.
-pub fn loss_curve_png(train: &[(u64, f64)], held_out: &[(u64, f64)]) -> Result<Vec<u8>> {
-    let mut rgb = vec![255u8; (W * H * 3) as usize];
-    let err = |e: String| Error::invalid("loss curve", e);
-    {
-        let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-        let log = |v: f64| v.max(1e-12).log10();
-        let pts = |s: &[(u64, f64)]| s.iter().filter(|(_, v)| v.is_finite()).map(|&(x, v)| (x as f64, log(v))).collect::<Vec<_>>();
-        let (tr, ho) = (pts(train), pts(held_out));
-        let all: Vec<&(f64, f64)> = tr.iter().chain(&ho).collect();
-        let x_max = all.iter().map(|p| p.0).fold(1.0, f64::max);
-        let y_min = all.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
-        let y_max = all.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
-        let (y_lo, y_hi) = if y_min.is_finite() { (y_min.floor(), y_max.ceil().max(y_min.floor() + 1.0)) } else { (-1.0, 0.0) };
-        let mut chart = ChartBuilder::on(&root).margin(20).build_cartesian_2d(0.0..x_max, y_lo..y_hi).map_err(|e| err(e.to_string()))?;
-        let grey = RGBColor(210, 210, 210);
-        let mut y = y_lo;
-        while y <= y_hi {
-            chart.draw_series(LineSeries::new(vec![(0.0, y), (x_max, y)], grey)).map_err(|e| err(e.to_string()))?;
-            y += 1.0;
-        }
-        for k in 0..=10 {
-            let x = x_max * f64::from(k) / 10.0;
-            chart.draw_series(LineSeries::new(vec![(x, y_lo), (x, y_hi)], grey)).map_err(|e| err(e.to_string()))?;
-        }
-        chart.draw_series(LineSeries::new(tr, BLUE.stroke_width(2))).map_err(|e| err(e.to_string()))?;
-        chart.draw_series(LineSeries::new(ho, RED.stroke_width(2))).map_err(|e| err(e.to_string()))?;
-        root.present().map_err(|e| err(e.to_string()))?;
-    }
-    Ok(png_rgb(W, H, &rgb))
+/// How a series is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Style {
+    /// A thin, light line (raw per-update values behind their smoothing).
+    Faint,
+    /// A solid line.
+    Line,
+    /// A solid line with a dot at each point (sparse measurements).
+    LinePoints,
 }
 
-/// Writes the loss curve to `path` atomically.
-pub fn write_loss_curve(path: &Path, train: &[(u64, f64)], held_out: &[(u64, f64)]) -> Result<()> {
-    write_atomic(path, &loss_curve_png(train, held_out)?)
+/// One named curve.
+#[derive(Clone, Debug)]
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    pub style: Style,
+}
+
+/// A chart of curves against a shared x axis.
+#[derive(Clone, Debug)]
+pub struct LineChart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Plot `log10(y)` (values below 1e-12 are clamped there).
+    pub log_y: bool,
+    pub series: Vec<Series>,
+}
+
+/// Colours of the curves, in the order charts use them.
+pub const TAB_BLUE: RGBColor = RGBColor(31, 119, 180);
+pub const TAB_ORANGE: RGBColor = RGBColor(255, 127, 14);
+pub const TAB_GREEN: RGBColor = RGBColor(44, 160, 44);
+
+fn err(e: impl std::fmt::Display) -> Error {
+    Error::invalid("plot", e.to_string())
+}
+
+/// Registers the bundled font once per process.
+fn font() -> Result<()> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    let ok = *DONE.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err(err("the bundled DejaVu Sans font did not load"))
+    }
+}
+
+/// Exponential moving average with a window of about `window` points
+/// (weight `2 / (window + 1)`), Brax's and TensorBoard's smoothing.
+pub fn smooth(points: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
+    let alpha = 2.0 / (window.max(1) as f64 + 1.0);
+    let mut acc: Option<f64> = None;
+    points
+        .iter()
+        .map(|&(x, y)| {
+            let s = acc.map_or(y, |a| a + alpha * (y - a));
+            acc = Some(s);
+            (x, s)
+        })
+        .collect()
+}
+
+/// A smoothing window for `n` raw points: a twentieth of the run, at least 1.
+pub fn window_for(n: usize) -> usize {
+    (n / 20).max(1)
+}
+
+/// A padded `[lo, hi]` that holds every value (a unit range around a single value).
+fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-12 {
+        return (lo - 0.5, hi + 0.5);
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+/// Tick text of a log10 axis value `v`: `10^v` to two significant digits
+/// (`0.001`, `0.063`, `0.4`, `100`), e-notation outside [1e-3, 1e6).
+fn log_tick(v: f64) -> String {
+    let x = 10f64.powf(v);
+    if !(1e-3..1e6).contains(&x) {
+        return format!("{x:.1e}");
+    }
+    let decimals = (1 - x.log10().floor() as i32).max(0) as usize;
+    let s = format!("{x:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// Tick text of a linear value: up to three decimals, thousands as `k`,
+/// millions as `M` (`0.25`, `20k`, `1.5M`), tiny and huge values in e-notation.
+fn lin_tick(v: f64) -> String {
+    let short = |x: f64| {
+        let s = format!("{x:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    let a = v.abs();
+    if a != 0.0 && !(1e-3..1e12).contains(&a) {
+        format!("{v:.1e}")
+    } else if a >= 1e9 {
+        format!("{}G", short(v / 1e9))
+    } else if a >= 1e6 {
+        format!("{}M", short(v / 1e6))
+    } else if a >= 1e4 {
+        format!("{}k", short(v / 1e3))
+    } else {
+        short(v)
+    }
+}
+
+fn draw_lines(root: &DrawingArea<BitMapBackend, Shift>, c: &LineChart) -> Result<()> {
+    let ty = |y: f64| if c.log_y { y.max(1e-12).log10() } else { y };
+    let series: Vec<(&Series, Vec<(f64, f64)>)> = c
+        .series
+        .iter()
+        .map(|s| (s, s.points.iter().filter(|p| p.0.is_finite() && p.1.is_finite()).map(|&(x, y)| (x, ty(y))).collect()))
+        .collect();
+    let (x_lo, x_hi) = span(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)));
+    let (x_lo, x_hi) = if series.iter().all(|(_, p)| p.is_empty()) { (0.0, 1.0) } else { (x_lo.max(0.0).min(x_hi - 1e-9), x_hi) };
+    let (y_lo, y_hi) = span(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)));
+    let mut chart = ChartBuilder::on(root)
+        .caption(&c.title, (FONT, 24))
+        .margin(16)
+        .x_label_area_size(52)
+        .y_label_area_size(78)
+        .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)
+        .map_err(err)?;
+    let y_fmt = |v: &f64| if c.log_y { log_tick(*v) } else { lin_tick(*v) };
+    chart
+        .configure_mesh()
+        .x_desc(&c.x_label)
+        .y_desc(&c.y_label)
+        .x_label_formatter(&|v| lin_tick(*v))
+        .y_label_formatter(&y_fmt)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .draw()
+        .map_err(err)?;
+    for (s, pts) in &series {
+        let (color, width) = match s.style {
+            Style::Faint => (s.color.mix(0.35), 1),
+            Style::Line | Style::LinePoints => (s.color.to_rgba(), 2),
+        };
+        let line = chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(width))).map_err(err)?;
+        line.label(s.name.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
+        if s.style == Style::LinePoints {
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, s.color.filled()))).map_err(err)?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// Renders `c` to RGB pixels, `W x H`, row-major.
+pub fn line_chart_rgb(c: &LineChart) -> Result<Vec<u8>> {
+    font()?;
+    let mut rgb = vec![255u8; (W * H * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        draw_lines(&root, c)?;
+        root.present().map_err(err)?;
+    }
+    Ok(rgb)
+}
+
+/// Writes `c` to `path` as PNG, atomically.
+pub fn write_line_chart(path: &Path, c: &LineChart) -> Result<()> {
+    write_atomic(path, &png_rgb(W, H, &line_chart_rgb(c)?))
+}
+
+/// A bar chart: one labelled bar per category, its value printed above it.
+#[derive(Clone, Debug)]
+pub struct BarChart {
+    pub title: String,
+    pub y_label: String,
+    pub bars: Vec<(String, f64)>,
+}
+
+/// Renders `c` to RGB pixels, `W x H`.
+pub fn bar_chart_rgb(c: &BarChart) -> Result<Vec<u8>> {
+    font()?;
+    let mut rgb = vec![255u8; (W * H * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let n = c.bars.len().max(1);
+        let (lo, hi) = span(c.bars.iter().map(|b| b.1).chain([0.0]));
+        let (lo, hi) = (lo.min(0.0), hi);
+        let names: Vec<String> = c.bars.iter().map(|b| b.0.clone()).collect();
+        let mut chart = ChartBuilder::on(&root)
+            .caption(&c.title, (FONT, 24))
+            .margin(16)
+            .x_label_area_size(52)
+            .y_label_area_size(78)
+            .build_cartesian_2d(-0.5..n as f64 - 0.5, lo..hi)
+            .map_err(err)?;
+        let x_fmt = |v: &f64| {
+            let i = v.round();
+            if (v - i).abs() < 1e-6 && i >= 0.0 {
+                names.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        };
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(n)
+            .x_label_formatter(&x_fmt)
+            .y_desc(&c.y_label)
+            .y_label_formatter(&|v| lin_tick(*v))
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(205, 205, 205))
+            .draw()
+            .map_err(err)?;
+        for (i, (_, v)) in c.bars.iter().enumerate() {
+            if !v.is_finite() {
+                continue;
+            }
+            let x = i as f64;
+            chart.draw_series([Rectangle::new([(x - 0.35, 0.0), (x + 0.35, *v)], TAB_BLUE.filled())]).map_err(err)?;
+            // The value above the bar (below it when negative), centred by pixel offset.
+            let text = lin_tick(*v);
+            let dy = if *v >= 0.0 { -20 } else { 4 };
+            let label = EmptyElement::at((x, *v)) + Text::new(text.clone(), (-4 * text.len() as i32, dy), (FONT, 15).into_font());
+            chart.draw_series([label]).map_err(err)?;
+        }
+        root.present().map_err(err)?;
+    }
+    Ok(rgb)
+}
+
+/// Writes `c` to `path` as PNG, atomically.
+pub fn write_bar_chart(path: &Path, c: &BarChart) -> Result<()> {
+    write_atomic(path, &png_rgb(W, H, &bar_chart_rgb(c)?))
 }
 
 /// A minimal PNG encoder: 8-bit RGB, no filtering, zlib via miniz_oxide.
@@ -91,6 +319,31 @@ fn crc32(data: &[u8]) -> u32 {
 mod tests {
     use super::*;
 
+    /// Dark (text or axis) pixels in the rectangle `[x0, x1) x [y0, y1)`.
+    fn dark(rgb: &[u8], (x0, x1): (u32, u32), (y0, y1): (u32, u32)) -> usize {
+        (y0..y1).flat_map(|y| (x0..x1).map(move |x| ((y * W + x) * 3) as usize)).filter(|&i| rgb[i..i + 3].iter().all(|&c| c < 100)).count()
+    }
+
+    fn chart(log_y: bool) -> LineChart {
+        let raw: Vec<(f64, f64)> = (0..60).map(|i| (1000.0 * i as f64, 1.0 / (1.0 + i as f64) + 0.05 * ((i * 7) % 5) as f64)).collect();
+        LineChart {
+            title: "Test chart".into(),
+            x_label: "environment steps".into(),
+            y_label: "distance".into(),
+            log_y,
+            series: vec![
+                Series { name: "raw".into(), points: raw.clone(), color: TAB_BLUE, style: Style::Faint },
+                Series { name: "smoothed".into(), points: smooth(&raw, 5), color: TAB_BLUE, style: Style::Line },
+                Series {
+                    name: "evaluation".into(),
+                    points: vec![(10_000.0, 0.3), (50_000.0, 0.08)],
+                    color: TAB_ORANGE,
+                    style: Style::LinePoints,
+                },
+            ],
+        }
+    }
+
     #[test]
     fn crc_matches_the_standard_check_value() {
         // The CRC-32 check value of "123456789".
@@ -98,16 +351,52 @@ mod tests {
     }
 
     #[test]
-    fn draws_a_curve() {
-        let train: Vec<(u64, f64)> = (0..50).map(|i| (i, 1.0 / (1.0 + i as f64))).collect();
-        let png = loss_curve_png(&train, &[(10, 0.2), (40, 0.05)]).unwrap();
+    fn charts_have_text_in_the_title_and_axis_areas() {
+        for log_y in [false, true] {
+            let rgb = line_chart_rgb(&chart(log_y)).unwrap();
+            // Title strip, y-axis label area (tick values and description), x-axis label area.
+            assert!(dark(&rgb, (W / 3, 2 * W / 3), (0, 44)) > 80, "title text (log_y {log_y})");
+            assert!(dark(&rgb, (0, 80), (60, H - 70)) > 150, "y-axis text (log_y {log_y})");
+            assert!(dark(&rgb, (100, W - 20), (H - 52, H)) > 150, "x-axis text (log_y {log_y})");
+            // The curves are drawn in their colours, and the legend box holds its text.
+            assert!(rgb.chunks_exact(3).any(|p| p == [31, 119, 180]) && rgb.chunks_exact(3).any(|p| p == [255, 127, 14]));
+            assert!(dark(&rgb, (W - 260, W - 20), (40, 160)) > 60, "legend text (log_y {log_y})");
+        }
+        // A chart without its text has none of it: the check can fail.
+        let mut bare = chart(false);
+        (bare.title, bare.x_label, bare.y_label) = (String::new(), String::new(), String::new());
+        let rgb = line_chart_rgb(&bare).unwrap();
+        assert!(dark(&rgb, (W / 3, 2 * W / 3), (0, 30)) < 5);
+    }
+
+    #[test]
+    fn png_round_trips_and_bars_label_their_categories() {
+        let c = BarChart { title: "Bars".into(), y_label: "distance".into(), bars: vec![("expert".into(), 0.05), ("mlp".into(), 0.4)] };
+        let rgb = bar_chart_rgb(&c).unwrap();
+        assert!(dark(&rgb, (100, W - 20), (H - 52, H)) > 40, "category names");
+        assert!(rgb.chunks_exact(3).any(|p| p == [31, 119, 180]), "bars");
+        let png = png_rgb(W, H, &rgb);
         assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
         // The pixels decode back from the IDAT chunk (length at byte 33, data from 41).
         let idat_len = u32::from_be_bytes(png[33..37].try_into().unwrap()) as usize;
         assert_eq!(&png[37..41], b"IDAT");
         let raw = miniz_oxide::inflate::decompress_to_vec_zlib(&png[41..41 + idat_len]).unwrap();
         assert_eq!(raw.len(), (W * 3 + 1) as usize * H as usize);
-        // Not blank: some pixels are blue (the training curve).
-        assert!(raw.chunks_exact((W * 3 + 1) as usize).any(|row| row[1..].chunks_exact(3).any(|p| p == [0, 0, 255])));
+        assert_eq!(&raw[1..W as usize * 3 + 1], &rgb[..W as usize * 3]);
+    }
+
+    #[test]
+    fn smoothing_follows_the_mean_and_ticks_read_plainly() {
+        let s = smooth(&[(0.0, 0.0), (1.0, 10.0), (2.0, 10.0)], 1);
+        assert_eq!(s, vec![(0.0, 0.0), (1.0, 10.0), (2.0, 10.0)]);
+        let s = smooth(&[(0.0, 0.0), (1.0, 3.0)], 2);
+        assert!((s[1].1 - 2.0).abs() < 1e-12);
+        assert_eq!(
+            (log_tick(-3.0), log_tick(-1.0), log_tick(0.0), log_tick(2.0)),
+            ("0.001".into(), "0.1".into(), "1".into(), "100".into())
+        );
+        assert_eq!((log_tick(-0.4), log_tick(-1.2), log_tick(-5.0)), ("0.4".into(), "0.063".into(), "1.0e-5".into()));
+        assert_eq!((lin_tick(0.25), lin_tick(2.0), lin_tick(2500.0)), ("0.25".into(), "2".into(), "2500".into()));
+        assert_eq!((lin_tick(20000.0), lin_tick(1.5e6), lin_tick(-3e9)), ("20k".into(), "1.5M".into(), "-3G".into()));
     }
 }

@@ -18,7 +18,7 @@ use crate::checkpoint::{export_params, Checkpoint, Header, CHECKPOINT_FORMAT};
 use crate::dataset::{DataSource, Dataset};
 use crate::model::{ModelConfig, Policy};
 use crate::optim::{Adam, AdamConfig};
-use crate::plot::write_loss_curve;
+use crate::plot::{smooth, window_for, write_line_chart, LineChart, Series, Style, TAB_BLUE, TAB_ORANGE};
 use crate::rng::Rng;
 
 /// Optimisation settings.
@@ -283,7 +283,31 @@ fn metrics_csv(rows: &[MetricRow]) -> String {
     s
 }
 
-fn read_metrics(path: &Path, up_to: u64) -> Result<Vec<MetricRow>> {
+/// The BC learning curve: training loss per logged window (faint) and
+/// smoothed, held-out loss at each evaluation, log scale.
+pub fn loss_chart(metrics: &[MetricRow]) -> LineChart {
+    let tr: Vec<(f64, f64)> = metrics.iter().map(|m| (m.step as f64, m.loss)).collect();
+    let ho: Vec<(f64, f64)> = metrics.iter().filter_map(|m| m.held_out_loss.map(|l| (m.step as f64, l))).collect();
+    LineChart {
+        title: "Behaviour cloning".into(),
+        x_label: "training step".into(),
+        y_label: "loss (log scale)".into(),
+        log_y: true,
+        series: vec![
+            Series { name: "training loss".into(), points: tr.clone(), color: TAB_BLUE, style: Style::Faint },
+            Series {
+                name: "training loss, smoothed".into(),
+                points: smooth(&tr, window_for(tr.len())),
+                color: TAB_BLUE,
+                style: Style::Line,
+            },
+            Series { name: "held-out loss".into(), points: ho, color: TAB_ORANGE, style: Style::LinePoints },
+        ],
+    }
+}
+
+/// The rows of an existing metrics.csv up to step `up_to`.
+pub fn read_metrics(path: &Path, up_to: u64) -> Result<Vec<MetricRow>> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -385,9 +409,7 @@ pub fn run<B: AutodiffBackend>(
     let save = |trainer: &Trainer<B>, metrics: &[MetricRow]| -> Result<()> {
         trainer.checkpoint(Some(&spec)).save(&files.checkpoint)?;
         write_atomic(&files.metrics, metrics_csv(metrics).as_bytes())?;
-        let tr: Vec<(u64, f64)> = metrics.iter().map(|m| (m.step, m.loss)).collect();
-        let ho: Vec<(u64, f64)> = metrics.iter().filter_map(|m| m.held_out_loss.map(|l| (m.step, l))).collect();
-        write_loss_curve(&files.plot, &tr, &ho)
+        write_line_chart(&files.plot, &loss_chart(metrics))
     };
     while trainer.step < trainer.options.steps {
         let t0 = Instant::now();

@@ -11,6 +11,7 @@ pub mod import_unimal;
 pub mod list;
 pub mod parity;
 pub mod pipeline;
+pub mod plot;
 pub mod policy_bench;
 pub mod policy_parity;
 pub mod ppo_bench;

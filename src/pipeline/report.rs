@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 
 use mxt_compiler::atomic::write_atomic;
-use mxt_policy::plot::write_loss_curve;
+use mxt_policy::plot::{write_bar_chart, BarChart};
 
 use super::preset::Preset;
 use super::{BcRecord, CollectRecord, ExpertRecord, Layout, PolicyEval};
@@ -186,11 +186,15 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
             cols.iter().map(|c| c.envs.iter().find(|e| e.env == *n).map_or("–".to_string(), |e| f(e.normalized_distance, 4))).collect();
         let _ = writeln!(md, "| {n} | {} |", cells.join(" | "));
     }
-    let distances: Vec<(u64, f64)> = cols.iter().enumerate().map(|(i, c)| (i as u64, c.normalized_distance())).collect();
-    write_loss_curve(&plots.join("division.png"), &distances, &[])?;
+    let bars = BarChart {
+        title: "Division: normalized final distance per policy".into(),
+        y_label: "normalized final distance (lower is better)".into(),
+        bars: cols.iter().map(|c| (c.policy.clone(), c.normalized_distance())).collect(),
+    };
+    write_bar_chart(&plots.join("division.png"), &bars)?;
     let _ = writeln!(
         md,
-        "\n![division](plots/division.png)\n\nDivision normalized final distance per policy, in the column order of the table above (log scale).\n"
+        "\n![division](plots/division.png)\n\nDivision normalized final distance per policy, in the column order of the table above.\n"
     );
     write_atomic(&dir.report(), md.as_bytes())?;
     Ok(())

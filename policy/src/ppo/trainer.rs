@@ -32,7 +32,7 @@ use super::policy_file::{expert_from_policy_bytes, policy_info_of_bytes, save_po
 use super::{EnvStep, Envs, PpoConfig};
 use crate::checkpoint::{export_params, import_params, read_framed};
 use crate::optim::{Adam, AdamState};
-use crate::plot::write_loss_curve;
+use crate::plot::{smooth, window_for, write_line_chart, LineChart, Series, Style, TAB_BLUE, TAB_ORANGE};
 use crate::rng::Rng;
 
 const MAGIC: &[u8] = b"MXTPPO01\n";
@@ -640,6 +640,35 @@ pub struct MetricRow {
 const CSV_HEADER: &str = "update,env_steps,episodes,episode_return,final_distance,success_rate,policy_loss,value_loss,entropy,approx_kl,env_steps_per_s,sgd_s,eval_episodes,eval_final_distance,eval_return,eval_success_rate";
 const CSV_FIELDS: usize = 16;
 
+/// The PPO learning curve: the mean final distance of the episodes that
+/// ended in each update's rollout (faint) and smoothed, and the
+/// deterministic evaluations, against environment steps.
+pub fn learning_chart(run: &serde_json::Value, metrics: &[MetricRow]) -> LineChart {
+    let tr: Vec<(f64, f64)> =
+        metrics.iter().filter(|m| m.final_distance.is_finite()).map(|m| (m.env_steps as f64, m.final_distance)).collect();
+    let ev: Vec<(f64, f64)> = metrics.iter().filter_map(|m| m.eval.map(|e| (m.env_steps as f64, e.mean_final_distance))).collect();
+    let title = match run.get("env").and_then(|e| e.as_str()) {
+        Some(env) => format!("PPO expert: {env}"),
+        None => "PPO expert".to_string(),
+    };
+    LineChart {
+        title,
+        x_label: "environment steps".into(),
+        y_label: "normalized final distance".into(),
+        log_y: false,
+        series: vec![
+            Series { name: "training episodes, per update".into(), points: tr.clone(), color: TAB_BLUE, style: Style::Faint },
+            Series {
+                name: "training episodes, smoothed".into(),
+                points: smooth(&tr, window_for(tr.len())),
+                color: TAB_BLUE,
+                style: Style::Line,
+            },
+            Series { name: "deterministic evaluation".into(), points: ev, color: TAB_ORANGE, style: Style::LinePoints },
+        ],
+    }
+}
+
 fn num(x: f64) -> String {
     if x.is_finite() {
         format!("{x}")
@@ -859,10 +888,7 @@ pub fn run<B: AutodiffBackend, E: Envs + ?Sized, F: Envs + ?Sized>(
         ppo.save(&files.checkpoint)?;
         save_policy_file(&ppo.expert(), &ppo.policy_info(), &files.policy)?;
         write_atomic(&files.metrics, metrics_csv(metrics).as_bytes())?;
-        let tr: Vec<(u64, f64)> =
-            metrics.iter().filter(|m| m.final_distance.is_finite()).map(|m| (m.env_steps, m.final_distance)).collect();
-        let ev: Vec<(u64, f64)> = metrics.iter().filter_map(|m| m.eval.map(|e| (m.env_steps, e.mean_final_distance))).collect();
-        write_loss_curve(&files.plot, &tr, &ev)
+        write_line_chart(&files.plot, &learning_chart(&ppo.run_info, metrics))
     };
     let every = |n: u64, k: u64| n > 0 && k.is_multiple_of(n);
     let (mut rollout_s, mut rollout_steps, mut sgd_s) = (0.0, 0u64, 0.0);
