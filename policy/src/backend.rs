@@ -64,6 +64,18 @@ impl BackendKind {
             ))
         }
     }
+
+    /// The backends a `--backends` list names (every built one when empty),
+    /// each checked to be in this build.
+    pub fn selected(names: &[String]) -> Result<Vec<BackendKind>> {
+        let kinds: Vec<BackendKind> = if names.is_empty() {
+            BackendKind::ALL.into_iter().filter(|b| b.is_built()).collect()
+        } else {
+            names.iter().map(|b| BackendKind::parse(b)).collect::<Result<_>>()?
+        };
+        kinds.iter().try_for_each(|b| b.require())?;
+        Ok(kinds)
+    }
 }
 
 /// The wgpu inference backend (f32), with burn's kernel fusion.

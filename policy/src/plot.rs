@@ -192,17 +192,22 @@ fn draw_lines(root: &DrawingArea<BitMapBackend, Shift>, c: &LineChart) -> Result
     Ok(())
 }
 
-/// Renders `c` to RGB pixels, `W x H`, row-major.
-pub fn line_chart_rgb(c: &LineChart) -> Result<Vec<u8>> {
+/// A white `W x H` picture (RGB, row-major) with `draw` applied.
+fn render(draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()>) -> Result<Vec<u8>> {
     font()?;
     let mut rgb = vec![255u8; (W * H * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        draw_lines(&root, c)?;
+        draw(&root)?;
         root.present().map_err(err)?;
     }
     Ok(rgb)
+}
+
+/// Renders `c` to RGB pixels, `W x H`, row-major.
+pub fn line_chart_rgb(c: &LineChart) -> Result<Vec<u8>> {
+    render(|root| draw_lines(root, c))
 }
 
 /// Writes `c` to `path` as PNG, atomically.
@@ -220,58 +225,55 @@ pub struct BarChart {
 
 /// Renders `c` to RGB pixels, `W x H`.
 pub fn bar_chart_rgb(c: &BarChart) -> Result<Vec<u8>> {
-    font()?;
-    let mut rgb = vec![255u8; (W * H * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let n = c.bars.len().max(1);
-        let (lo, hi) = span(c.bars.iter().map(|b| b.1).chain([0.0]));
-        let (lo, hi) = (lo.min(0.0), hi);
-        let names: Vec<String> = c.bars.iter().map(|b| b.0.clone()).collect();
-        let mut chart = ChartBuilder::on(&root)
-            .caption(&c.title, (FONT, 24))
-            .margin(16)
-            .x_label_area_size(52)
-            .y_label_area_size(78)
-            .build_cartesian_2d(-0.5..n as f64 - 0.5, lo..hi)
-            .map_err(err)?;
-        let x_fmt = |v: &f64| {
-            let i = v.round();
-            if (v - i).abs() < 1e-6 && i >= 0.0 {
-                names.get(i as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        };
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(n)
-            .x_label_formatter(&x_fmt)
-            .y_desc(&c.y_label)
-            .y_label_formatter(&|v| lin_tick(*v))
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 17))
-            .light_line_style(RGBColor(235, 235, 235))
-            .bold_line_style(RGBColor(205, 205, 205))
-            .draw()
-            .map_err(err)?;
-        for (i, (_, v)) in c.bars.iter().enumerate() {
-            if !v.is_finite() {
-                continue;
-            }
-            let x = i as f64;
-            chart.draw_series([Rectangle::new([(x - 0.35, 0.0), (x + 0.35, *v)], TAB_BLUE.filled())]).map_err(err)?;
-            // The value above the bar (below it when negative), centred by pixel offset.
-            let text = lin_tick(*v);
-            let dy = if *v >= 0.0 { -20 } else { 4 };
-            let label = EmptyElement::at((x, *v)) + Text::new(text.clone(), (-4 * text.len() as i32, dy), (FONT, 15).into_font());
-            chart.draw_series([label]).map_err(err)?;
+    render(|root| draw_bars(root, c))
+}
+
+fn draw_bars(root: &DrawingArea<BitMapBackend, Shift>, c: &BarChart) -> Result<()> {
+    let n = c.bars.len().max(1);
+    // Zero is in the range, so every bar has its base.
+    let (lo, hi) = span(c.bars.iter().map(|b| b.1).chain([0.0]));
+    let names: Vec<String> = c.bars.iter().map(|b| b.0.clone()).collect();
+    let mut chart = ChartBuilder::on(root)
+        .caption(&c.title, (FONT, 24))
+        .margin(16)
+        .x_label_area_size(52)
+        .y_label_area_size(78)
+        .build_cartesian_2d(-0.5..n as f64 - 0.5, lo..hi)
+        .map_err(err)?;
+    let x_fmt = |v: &f64| {
+        let i = v.round();
+        if (v - i).abs() < 1e-6 && i >= 0.0 {
+            names.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
         }
-        root.present().map_err(err)?;
+    };
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(n)
+        .x_label_formatter(&x_fmt)
+        .y_desc(&c.y_label)
+        .y_label_formatter(&|v| lin_tick(*v))
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .draw()
+        .map_err(err)?;
+    for (i, (_, v)) in c.bars.iter().enumerate() {
+        if !v.is_finite() {
+            continue;
+        }
+        let x = i as f64;
+        chart.draw_series([Rectangle::new([(x - 0.35, 0.0), (x + 0.35, *v)], TAB_BLUE.filled())]).map_err(err)?;
+        // The value above the bar (below it when negative), centred by pixel offset.
+        let text = lin_tick(*v);
+        let dy = if *v >= 0.0 { -20 } else { 4 };
+        let label = EmptyElement::at((x, *v)) + Text::new(text.clone(), (-4 * text.len() as i32, dy), (FONT, 15).into_font());
+        chart.draw_series([label]).map_err(err)?;
     }
-    Ok(rgb)
+    Ok(())
 }
 
 /// Writes `c` to `path` as PNG, atomically.

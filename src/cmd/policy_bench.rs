@@ -46,14 +46,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let backends: Vec<BackendKind> = if args.backends.is_empty() {
-        BackendKind::ALL.into_iter().filter(|b| b.is_built()).collect()
-    } else {
-        args.backends.iter().map(|b| BackendKind::parse(b)).collect::<Result<_, _>>()?
-    };
-    for b in &backends {
-        b.require()?;
-    }
+    let backends = BackendKind::selected(&args.backends)?;
     if args.batch == 0 || args.steps == 0 {
         bail!("--batch and --steps must be positive");
     }
@@ -99,6 +92,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The CPU backend's description: burn-ndarray's `multi-threads` runs
+/// matmuls on rayon's pool, so the thread count is part of the figure.
+pub fn cpu_label() -> String {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    format!("CPU (ndarray f32, {} threads; {cores} cores present)", rayon::current_num_threads())
+}
+
 /// The device's description and the throughput on backend `b`.
 fn time_backend(
     b: BackendKind,
@@ -110,9 +110,7 @@ fn time_backend(
 ) -> anyhow::Result<(String, Throughput)> {
     match b {
         BackendKind::NdArray => {
-            // burn-ndarray's `multi-threads`: matmuls on rayon's pool.
-            let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-            let label = format!("CPU (ndarray f32, {} threads; {cores} cores present)", rayon::current_num_threads());
+            let label = cpu_label();
             Ok((label, measure_throughput::<CpuTrain>(config, options, data, warmup, steps, &Default::default())?))
         }
         BackendKind::Wgpu => time_wgpu(config, options, data, warmup, steps),

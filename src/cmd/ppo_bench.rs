@@ -35,14 +35,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let backends: Vec<BackendKind> = if args.backends.is_empty() {
-        BackendKind::ALL.into_iter().filter(|b| b.is_built()).collect()
-    } else {
-        args.backends.iter().map(|b| BackendKind::parse(b)).collect::<Result<_, _>>()?
-    };
-    for b in &backends {
-        b.require()?;
-    }
+    let backends = BackendKind::selected(&args.backends)?;
     if args.updates == 0 {
         bail!("--updates must be positive");
     }
@@ -96,8 +89,7 @@ fn time_backend(
 ) -> anyhow::Result<(String, UpdateTiming)> {
     match b {
         BackendKind::NdArray => {
-            let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-            let label = format!("CPU (ndarray f32, {} threads; {cores} cores present)", rayon::current_num_threads());
+            let label = super::policy_bench::cpu_label();
             Ok((label, time_updates::<CpuTrain>(config.clone(), obs_dim, action_dim, warmup, updates, &Default::default())?))
         }
         BackendKind::Wgpu => time_wgpu(config, obs_dim, action_dim, warmup, updates),
