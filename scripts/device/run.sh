@@ -18,7 +18,7 @@ stage() { # stage MAX_S NAME CMD...: runs CMD under min(MAX_S, time left)
   echo "== $name (at $((SECONDS-t0)) s, limit $max s)" | tee -a $L
   timeout $max "$@" 2>&1 | tail -60 | tee -a $L
 }
-stage 60 "bench gpu cuda" $M bench gpu --envs ant_reach_4 --worlds 4096,16384 --gpu-runtime cuda
+stage 90 "bench gpu cuda" $M bench gpu --envs ant_reach_4 --worlds 4096,16384 --gpu-runtime cuda
 stage 200 "train ant_reach_4 on the GPU" $M train-expert ant_reach_4 --sim gpu --gpu-runtime cuda --backend wgpu --preset brax \
   --progress-reward 100 --reward-scaling 0.1 --normalize-advantage --checkpoint-every 4 --eval-every 4 \
   --eval-episodes 32 --time-limit 140 --quiet --out /tmp/ar4
