@@ -222,6 +222,142 @@ fn kept_expert_policy_files_collect_datasets() {
     std::fs::remove_dir_all(root).unwrap();
 }
 
+/// `expert.kept`: the pipeline takes kept experts (docs/experts/, policy
+/// files only, one without a summary) as they are, trains nothing, reports
+/// them as kept; a missing or mismatched kept expert is an error naming it.
+#[test]
+fn pipeline_uses_kept_experts_without_training() {
+    let root = tmp("kept-pipeline");
+    let experts = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/experts");
+    assert!(!experts.join("claw_reach_4/summary.json").exists(), "claw_reach_4 is the kept expert without a summary");
+    let preset = |envs: &str, kept: &Path| {
+        MICRO
+            .replace(r#"envs = ["ant_reach_2", "worm_touch_3"]"#, envs)
+            .replace("steps = 640\nnum_envs = 4\n", &format!("kept = {:?}\n", kept.to_str().unwrap()))
+            .replace("transitions = 60", "transitions = 30")
+    };
+    let file = root.join("kept.toml");
+    std::fs::write(&file, preset(r#"envs = ["ant_reach_4", "claw_reach_4"]"#, &experts)).unwrap();
+    let run = root.join("run");
+    let (f, r) = (file.to_str().unwrap(), run.to_str().unwrap());
+    let text = ok(&["pipeline", "--preset", f, "--out", r, "--quiet"]);
+    assert!(text.contains("finished"), "{text}");
+    for env in ["ant_reach_4", "claw_reach_4"] {
+        let ours = run.join(format!("experts/{env}/policy.mxtexp"));
+        let kept = experts.join(format!("{env}/policy.mxtexp"));
+        assert_eq!(std::fs::read(&ours).unwrap(), std::fs::read(&kept).unwrap(), "{env}: the kept policy file was not taken as it is");
+        assert!(!run.join(format!("experts/{env}/expert.mxtppo")).exists(), "{env}: an expert was trained");
+        let marker = std::fs::read_to_string(run.join(format!("stages/expert-{env}.json"))).unwrap();
+        assert!(marker.contains("\"kept\"") && marker.contains("env_steps"), "{marker}");
+        assert!(is_png(&run.join(format!("plots/expert_{env}.png"))));
+    }
+    // The learning curve gives the steps of the kept expert that has no summary.
+    let claw = std::fs::read_to_string(run.join("stages/expert-claw_reach_4.json")).unwrap();
+    assert!(claw.contains("\"env_steps\": 11468800"), "{claw}");
+    let report = std::fs::read_to_string(run.join("report.md")).unwrap();
+    assert!(report.contains("Kept experts from") && report.contains("(kept: its training run)"), "{report}");
+    // A resumed run reads the markers back (the kept expert without a summary has no wall time: null in JSON).
+    assert!(claw.contains("\"wall_s\": null"), "{claw}");
+    let again = ok(&["pipeline", "--preset", f, "--out", r, "--resume", "--quiet"]);
+    assert!(again.contains("finished"), "{again}");
+
+    // No kept expert for an environment: the error names it and the path.
+    let bad = root.join("bad.toml");
+    std::fs::write(&bad, preset(r#"envs = ["ant_reach_2"]"#, &experts)).unwrap();
+    let out = mxt(&["pipeline", "--preset", bad.to_str().unwrap(), "--out", root.join("bad").to_str().unwrap(), "--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no kept expert for 'ant_reach_2'") && err.contains("docs/experts"), "{err}");
+    // Another environment's policy file under this environment's name is refused.
+    let fake = root.join("fake");
+    std::fs::create_dir_all(fake.join("ant_touch_4")).unwrap();
+    std::fs::copy(experts.join("ant_reach_4/policy.mxtexp"), fake.join("ant_touch_4/policy.mxtexp")).unwrap();
+    std::fs::write(&bad, preset(r#"envs = ["ant_touch_4"]"#, &fake)).unwrap();
+    let out = mxt(&["pipeline", "--preset", bad.to_str().unwrap(), "--out", root.join("bad2").to_str().unwrap(), "--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("ant_touch_4") && err.contains("ant_reach_4"), "{err}");
+    assert!(!root.join("bad2/experts/ant_touch_4/policy.mxtexp").exists(), "a refused expert was copied");
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+/// Zero-shot evaluation on other (larger) bodies, variants of a model preset
+/// (another observation config, no position embedding), and fine-tuning from
+/// an earlier run's checkpoints through `[bc.variants.NAME] init`, with the
+/// experts of that run taken as kept.
+#[test]
+fn pipeline_evaluates_other_bodies_trains_variants_and_fine_tunes() {
+    let root = tmp("zero-shot");
+    let first = MICRO
+        .replace(r#"envs = ["ant_reach_2", "worm_touch_3"]"#, r#"envs = ["ant_reach_2"]"#)
+        .replace(r#"models = ["transformer-v2", "mlp"]"#, r#"models = ["transformer-v2", "mlp", "v2-nope", "v2-jv"]"#)
+        .replace("[eval]\nepisodes = 2\n", "[eval]\nepisodes = 2\nenvs = [\"ant_reach_2\", \"centipede_reach_3\"]\n")
+        + "\n[bc.variants.v2-nope]\nmodel = \"transformer-v2\"\nposition_embedding = false\n\n[bc.variants.v2-jv]\nmodel = \"transformer-v2\"\nobs = \"mtg_v2_base_jv_rp_rr_m\"\n";
+    let file = root.join("first.toml");
+    std::fs::write(&file, &first).unwrap();
+    let run1 = root.join("run1");
+    let text = ok(&["pipeline", "--preset", file.to_str().unwrap(), "--out", run1.to_str().unwrap(), "--quiet"]);
+    for name in ["v2-nope", "v2-jv"] {
+        assert!(text.contains(name), "{text}");
+    }
+    // Datasets of the variant's config, models sized for the evaluation's largest body.
+    assert!(run1.join("data/mtg_v2_base_jv_rp_rr_m/ant_reach_2.mcap").is_file());
+    let header = |dir: &str| {
+        let bytes = std::fs::read(run1.join(format!("bc/{dir}/summary.json"))).unwrap();
+        serde_json::from_slice::<serde_json::Value>(&bytes).unwrap()["model"].clone()
+    };
+    let rows_of = |m: &serde_json::Value| m["max_rows"].as_u64().unwrap();
+    let (v2, nope, jv, mlp) = (header("transformer-v2-s0"), header("v2-nope-s0"), header("v2-jv-s0"), header("mlp-s0"));
+    assert!(rows_of(&v2) > 10 && rows_of(&v2) == rows_of(&mlp), "not sized for centipede_reach_3: {v2}");
+    assert_eq!(nope["position_embedding"], false);
+    assert_eq!(v2["position_embedding"], true);
+    assert_eq!(jv["obs_config"], "mtg_v2_base_jv_rp_rr_m");
+    let eval = std::fs::read_to_string(run1.join("eval/v2-nope-s0.json")).unwrap();
+    assert!(eval.contains("centipede_reach_3") && eval.contains("ant_reach_2"), "{eval}");
+    let expert = std::fs::read_to_string(run1.join("eval/expert.json")).unwrap();
+    assert!(!expert.contains("centipede_reach_3"), "experts evaluated on a body they were not trained on: {expert}");
+    let report = std::fs::read_to_string(run1.join("report.md")).unwrap();
+    assert!(report.contains("evaluated on 2 environments") && report.contains("| centipede_reach_3 |"), "{report}");
+
+    // Fine-tuning: the first run's experts kept, its transformer's checkpoint per seed as the start.
+    let ck = run1.join("bc/transformer-v2-s{seed}/checkpoint.mxtckpt");
+    let second = first
+        .replace("steps = 640\nnum_envs = 4\n", &format!("kept = {:?}\n", run1.join("experts").to_str().unwrap()))
+        .replace(r#"models = ["transformer-v2", "mlp", "v2-nope", "v2-jv"]"#, r#"models = ["v2-ft"]"#)
+        .replace("[bc.sizes.mlp]\nhidden = 32\n", "")
+        .replace("[bc.sizes.transformer-v2]\nd_model = 16\nffn = 32\nlayers = 1\nheads = 2\n", "");
+    let second = second[..second.find("\n[bc.variants.v2-nope]").unwrap()].to_string()
+        + &format!("\n[bc.variants.v2-ft]\nmodel = \"transformer-v2\"\ninit = {:?}\n", ck.to_str().unwrap());
+    let file2 = root.join("second.toml");
+    std::fs::write(&file2, &second).unwrap();
+    let run2 = root.join("run2");
+    ok(&["pipeline", "--preset", file2.to_str().unwrap(), "--out", run2.to_str().unwrap(), "--quiet"]);
+    let tuned = mxt_policy::checkpoint::Checkpoint::load(&run2.join("bc/v2-ft-s0/checkpoint.mxtckpt")).unwrap();
+    let start = mxt_policy::checkpoint::Checkpoint::load(&run1.join("bc/transformer-v2-s0/checkpoint.mxtckpt")).unwrap();
+    assert_eq!(tuned.header.model, start.header.model, "the fine-tuned model is not the checkpoint's");
+    assert_ne!(tuned.params, start.params);
+    // A missing start checkpoint is named before anything trains.
+    let bad = second.replace("transformer-v2-s{seed}", "no-such-run-s{seed}");
+    std::fs::write(&file2, bad).unwrap();
+    let out = mxt(&["pipeline", "--preset", file2.to_str().unwrap(), "--out", root.join("run3").to_str().unwrap(), "--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no-such-run-s0") && err.contains("v2-ft"), "{err}");
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+/// The distilled policies kept in docs/results/ (inference-only files) load
+/// and act from a clean clone, as the README's reproduction command needs.
+#[test]
+fn kept_distilled_policies_evaluate() {
+    for model in ["transformer-v2", "mlp"] {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("docs/results/tiny/{model}/seed0/policy.mxtckpt"));
+        let ck = mxt_policy::checkpoint::Checkpoint::load(&file).unwrap();
+        assert!(ck.adam.is_none(), "{model}: the kept file carries optimizer state");
+        assert_eq!(ck.header.model.name, model);
+        let args = ["eval", "--envs", "ant_reach_4", "centipede_reach_3", "--episodes", "1", "--episode-length", "10"];
+        let text = ok(&[&args[..], &["--policy", file.to_str().unwrap()]].concat());
+        assert!(text.contains("centipede_reach_3") && text.contains("normalized final distance"), "{text}");
+    }
+}
+
 #[test]
 fn ppo_update_bench_prints_a_reproducible_digest() {
     let run = || {

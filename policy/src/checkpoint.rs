@@ -107,6 +107,16 @@ pub fn import_params<B: Backend, M: Module<B>>(module: M, params: Vec<Vec<f32>>,
 }
 
 impl Checkpoint {
+    /// The model alone: no optimizer moments and no training state, so it
+    /// loads for inference and fine-tuning (`--init`) but not for `--resume`.
+    pub fn inference_only(&self) -> Checkpoint {
+        Checkpoint {
+            header: Header { training: serde_json::Value::Null, adam_t: None, ..self.header.clone() },
+            params: self.params.clone(),
+            adam: None,
+        }
+    }
+
     /// Writes the checkpoint atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
         let header = serde_json::to_vec(&self.header).map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;

@@ -98,8 +98,16 @@ fn check_data(config: &ModelConfig, data: &Dataset) -> Result<()> {
             ),
         ));
     }
-    if data.max_rows() > config.max_rows {
-        return Err(Error::invalid(ctx(), format!("the data has {} rows, the model at most {}", data.max_rows(), config.max_rows)));
+    if let Some(e) = data.envs.iter().find(|e| e.rows() > config.max_rows) {
+        return Err(Error::invalid(
+            ctx(),
+            format!(
+                "environment '{}' has {} rows, the model at most {} (train it with a larger max_rows)",
+                e.env,
+                e.rows(),
+                config.max_rows
+            ),
+        ));
     }
     if data.samples.is_empty() {
         return Err(Error::invalid(ctx(), "the dataset is empty"));
@@ -112,6 +120,15 @@ impl<B: AutodiffBackend> Trainer<B> {
     pub fn new(config: ModelConfig, options: TrainOptions, device: &B::Device) -> Result<Self> {
         let model = config.init::<B>(options.seed, device)?;
         let rng = Rng::derived(options.seed, "batches");
+        Ok(Trainer { model, config, adam: Adam::new(options.adam), options, step: 0, rng, device: device.clone() })
+    }
+
+    /// Fine-tuning: the weights (and model config) of `ck`, with a fresh
+    /// optimizer, step 0 and the batch stream of `options.seed`.
+    pub fn fine_tune(ck: &Checkpoint, options: TrainOptions, device: &B::Device, file: &str) -> Result<Self> {
+        let model = ck.model::<B>(device, file)?;
+        let rng = Rng::derived(options.seed, "batches");
+        let config = ck.header.model.clone();
         Ok(Trainer { model, config, adam: Adam::new(options.adam), options, step: 0, rng, device: device.clone() })
     }
 
@@ -223,6 +240,15 @@ pub struct SizeOverrides {
     pub ffn: Option<usize>,
     pub heads: Option<usize>,
     pub token_dim: Option<usize>,
+    /// Rows the model is built for (the MLP's input and output size, the
+    /// transformers' position table): at least the data's largest
+    /// environment; more, so that a policy also runs on the larger bodies of
+    /// an evaluation division it was not trained on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_rows: Option<usize>,
+    /// `false`: transformers without position embedding (the paper's "w/o PE").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_embedding: Option<bool>,
 }
 
 impl SizeOverrides {
@@ -239,6 +265,10 @@ impl SizeOverrides {
         set(&mut config.ffn, self.ffn);
         set(&mut config.heads, self.heads);
         set(&mut config.token_dim, self.token_dim);
+        set(&mut config.max_rows, self.max_rows);
+        if let Some(pe) = self.position_embedding {
+            config.position_embedding = pe;
+        }
         config
     }
 }
@@ -257,6 +287,10 @@ pub struct RunSpec {
     pub held_out_per_env: usize,
     /// Seed of the synthetic data.
     pub data_seed: u64,
+    /// Fine-tuning: the BC checkpoint whose weights the run starts from (its
+    /// model config wins; optimizer and step start afresh).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<String>,
 }
 
 /// One line of metrics.csv.
@@ -354,6 +388,10 @@ pub struct RunSummary {
 /// The files of a run directory.
 pub struct RunFiles {
     pub checkpoint: PathBuf,
+    /// The inference-only policy (`policy.mxtckpt`: the checkpoint's format
+    /// without optimizer and batch state, a third of its size), written with
+    /// every checkpoint; what `mxt eval --policy` and kept results need.
+    pub policy: PathBuf,
     pub metrics: PathBuf,
     pub plot: PathBuf,
     pub summary: PathBuf,
@@ -363,6 +401,7 @@ impl RunFiles {
     pub fn in_dir(dir: &Path) -> RunFiles {
         RunFiles {
             checkpoint: dir.join("checkpoint.mxtckpt"),
+            policy: dir.join("policy.mxtckpt"),
             metrics: dir.join("metrics.csv"),
             plot: dir.join("loss.png"),
             summary: dir.join("summary.json"),
@@ -390,6 +429,8 @@ pub fn run<B: AutodiffBackend>(
         let mut t = Trainer::<B>::from_checkpoint(&ck, device, &ck_file)?;
         t.options.steps = options.steps;
         (t, stored)
+    } else if let Some(init) = &spec.init {
+        (Trainer::<B>::fine_tune(&init_checkpoint(spec, init)?, options.clone(), device, init)?, spec.clone())
     } else {
         (Trainer::<B>::new(model_config(spec)?, options.clone(), device)?, spec.clone())
     };
@@ -407,7 +448,9 @@ pub fn run<B: AutodiffBackend>(
     let log_every = (trainer.options.steps / 200).max(1);
     let (mut window_loss, mut window_norm, mut window_n, mut window_time) = (0.0, 0.0, 0u64, 0.0);
     let save = |trainer: &Trainer<B>, metrics: &[MetricRow]| -> Result<()> {
-        trainer.checkpoint(Some(&spec)).save(&files.checkpoint)?;
+        let ck = trainer.checkpoint(Some(&spec));
+        ck.inference_only().save(&files.policy)?;
+        ck.save(&files.checkpoint)?;
         write_atomic(&files.metrics, metrics_csv(metrics).as_bytes())?;
         write_line_chart(&files.plot, &loss_chart(metrics))
     };
@@ -460,6 +503,35 @@ pub fn run<B: AutodiffBackend>(
     Ok(summary)
 }
 
+/// The checkpoint a fine-tuning run starts from, checked against the spec:
+/// the same model preset, observation config and history; size overrides
+/// other than `max_rows` cannot change a trained model.
+fn init_checkpoint(spec: &RunSpec, init: &str) -> Result<Checkpoint> {
+    let ck = Checkpoint::load(Path::new(init))?;
+    let c = &ck.header.model;
+    let (obs_config, history) = data_shape(spec)?;
+    if c.name != spec.model || c.obs_config != obs_config || c.history != history {
+        return Err(Error::invalid(
+            format!("--init {init}"),
+            format!(
+                "the checkpoint holds model '{}' on {} (history {}); this run trains '{}' on {obs_config} (history {history})",
+                c.name, c.obs_config, c.history, spec.model
+            ),
+        ));
+    }
+    let s = &spec.sizes;
+    let resized = [s.hidden, s.layers, s.d_model, s.ffn, s.heads, s.token_dim].iter().any(Option::is_some)
+        || s.position_embedding.is_some_and(|pe| pe != c.position_embedding)
+        || s.max_rows.is_some_and(|r| r != c.max_rows);
+    if resized {
+        return Err(Error::invalid(
+            format!("--init {init}"),
+            "size overrides cannot change a trained model; the checkpoint's config is used as it is",
+        ));
+    }
+    Ok(ck)
+}
+
 /// The observation config and history a spec's model reads.
 pub fn data_shape(spec: &RunSpec) -> Result<(String, usize)> {
     let (config, history) = ModelConfig::preset_data(&spec.model)?;
@@ -477,6 +549,12 @@ pub fn model_config(spec: &RunSpec) -> Result<ModelConfig> {
         max_rows = max_rows.max(g.rows());
     }
     let mut config = spec.sizes.apply(ModelConfig::preset(&spec.model, width, max_rows)?);
+    if config.max_rows < max_rows {
+        return Err(Error::invalid(
+            format!("model '{}'", spec.model),
+            format!("max_rows {} is below the {max_rows} rows of the data's largest environment", config.max_rows),
+        ));
+    }
     config.obs_config = obs_config;
     Ok(config)
 }

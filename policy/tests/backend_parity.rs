@@ -25,10 +25,12 @@ fn same_weights_agree_and_a_perturbed_weight_does_not() {
                 ffn: Some(32),
                 heads: Some(2),
                 token_dim: Some(8),
+                ..Default::default()
             },
             train_per_env: 3,
             held_out_per_env: 0,
             data_seed: 2,
+            init: None,
         };
         let (config, data) = run_data(&spec).unwrap();
         let idx: Vec<usize> = (0..data.samples.len()).collect();

@@ -40,6 +40,7 @@ fn small(model: &str, train: &Dataset, d: usize, hidden: usize, layers: usize, t
         ffn: Some(2 * d),
         heads: Some(2),
         token_dim: Some(token_dim),
+        ..Default::default()
     };
     sizes.apply(ModelConfig::preset(model, train.feature_width(), train.max_rows()).unwrap())
 }
@@ -238,12 +239,13 @@ fn train_bc_run_writes_outputs_and_resumes() {
         train_per_env: 40,
         held_out_per_env: 10,
         data_seed: 4,
+        init: None,
     };
     let options = TrainOptions { steps: 4, batch_size: 8, eval_every: 2, checkpoint_every: 2, ..Default::default() };
     let dev = Default::default();
     let first = run::<CpuTrain>(&spec, &options, &dir, false, false, &dev).unwrap();
     assert_eq!(first.steps, 4);
-    for f in ["checkpoint.mxtckpt", "metrics.csv", "loss.png", "summary.json"] {
+    for f in ["checkpoint.mxtckpt", "policy.mxtckpt", "metrics.csv", "loss.png", "summary.json"] {
         assert!(dir.join(f).exists(), "{f}");
     }
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
@@ -323,4 +325,103 @@ fn inference_maps_rows_to_actions_and_exports_attention() {
     assert_eq!(loaded.act(&pairs).unwrap(), direct.act(&pairs).unwrap());
     let _ = std::fs::remove_file(&path);
     assert_eq!(config.head, Head::Continuous);
+}
+
+/// `RunSpec::init` (fine-tuning) starts from the checkpoint's weights with a
+/// fresh optimizer, refuses another model or a resize, and names the
+/// environment whose rows do not fit; `max_rows` sizes a model beyond its data.
+#[test]
+fn fine_tuning_starts_from_a_checkpoint_and_max_rows_sizes_the_model() {
+    let dir = std::env::temp_dir().join(format!("mxt-policy-init-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let base = RunSpec {
+        data: "synthetic:ant_reach_4,worm_touch_4".into(),
+        model: "transformer-v2".into(),
+        obs_config: None,
+        sizes: SizeOverrides { d_model: Some(16), ffn: Some(32), layers: Some(1), max_rows: Some(40), ..Default::default() },
+        train_per_env: 30,
+        held_out_per_env: 10,
+        data_seed: 4,
+        init: None,
+    };
+    let options = TrainOptions { steps: 6, batch_size: 8, eval_every: 0, checkpoint_every: 0, ..Default::default() };
+    let dev = Default::default();
+    let pre = dir.join("pre");
+    run::<CpuTrain>(&base, &options, &pre, false, false, &dev).unwrap();
+    let pre_ck = Checkpoint::load(&pre.join("checkpoint.mxtckpt")).unwrap();
+    assert_eq!(pre_ck.header.model.max_rows, 40, "max_rows did not size the model");
+
+    // Fine-tuning on other environments (claw_reach_4 has more rows than ant_reach_4, fewer than 40).
+    // From the inference-only file: the same model and weights, no optimizer state.
+    let ck_path = pre.join("policy.mxtckpt").display().to_string();
+    let inference_only = Checkpoint::load(&pre.join("policy.mxtckpt")).unwrap();
+    assert_eq!((&inference_only.header.model, &inference_only.params), (&pre_ck.header.model, &pre_ck.params));
+    assert!(inference_only.adam.is_none() && inference_only.header.adam_t.is_none());
+    let tune =
+        RunSpec { data: "synthetic:claw_reach_4".into(), sizes: SizeOverrides::default(), init: Some(ck_path.clone()), ..base.clone() };
+    let t = Trainer::<CpuTrain>::fine_tune(&inference_only, options.clone(), &dev, &ck_path).unwrap();
+    assert_eq!(t.step, 0);
+    assert_eq!(export_params(&t.model.valid()), pre_ck.params, "fine-tuning does not start from the checkpoint's weights");
+    let tuned = run::<CpuTrain>(&tune, &TrainOptions { steps: 3, ..options.clone() }, &dir.join("tune"), false, false, &dev).unwrap();
+    assert_eq!(tuned.steps, 3);
+    let tuned_ck = Checkpoint::load(&dir.join("tune/checkpoint.mxtckpt")).unwrap();
+    assert_eq!(tuned_ck.header.model, pre_ck.header.model);
+    assert_ne!(tuned_ck.params, pre_ck.params, "fine-tuning did not train");
+    assert_eq!(tuned_ck.header.adam_t, Some(3), "the optimizer did not start afresh");
+
+    // Refusals: another preset, a resize, rows beyond the checkpoint's.
+    let err = |spec: &RunSpec| run::<CpuTrain>(spec, &options, &dir.join("bad"), false, false, &dev).unwrap_err().to_string();
+    let e = err(&RunSpec { model: "transformer-v1".into(), ..tune.clone() });
+    assert!(e.contains("transformer-v2") && e.contains("transformer-v1"), "{e}");
+    let e = err(&RunSpec { sizes: SizeOverrides { d_model: Some(32), ..Default::default() }, ..tune.clone() });
+    assert!(e.contains("size overrides"), "{e}");
+    let small =
+        RunSpec { sizes: SizeOverrides { max_rows: None, ..base.sizes.clone() }, data: "synthetic:ant_reach_4".into(), ..base.clone() };
+    run::<CpuTrain>(&small, &options, &dir.join("small"), false, false, &dev).unwrap();
+    let small_ck = dir.join("small/checkpoint.mxtckpt").display().to_string();
+    let e = err(&RunSpec {
+        data: "synthetic:centipede_touch_7".into(),
+        init: Some(small_ck),
+        sizes: SizeOverrides::default(),
+        ..small.clone()
+    });
+    assert!(e.contains("centipede_touch_7") && e.contains("rows"), "{e}");
+    let e = err(&RunSpec {
+        data: "synthetic:centipede_touch_7".into(),
+        sizes: SizeOverrides { max_rows: Some(3), ..Default::default() },
+        ..base.clone()
+    });
+    assert!(e.contains("max_rows 3"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Without position embedding (the paper's "w/o PE") the transformers have
+/// no position table and still train; the switch is stored in checkpoints,
+/// and headers written before it existed read as "with".
+#[test]
+fn transformers_train_without_position_embedding() {
+    let (train, held_out) = data("transformer-v2", 4, 2);
+    let with = small("transformer-v2", &train, 16, 0, 1, 8);
+    let without = ModelConfig { position_embedding: false, ..with.clone() };
+    let dev = Default::default();
+    let count = |c: &ModelConfig| export_params(&c.init::<Cpu>(0, &dev).unwrap()).iter().map(Vec::len).sum::<usize>();
+    assert_eq!(count(&with) - count(&without), with.max_rows * with.d_model);
+    let f = fit(without.clone(), &train, &held_out, 1e-3, 16, 20);
+    assert!(f.last.loss < f.initial.loss, "no learning without position embedding: {} -> {}", f.initial.loss, f.last.loss);
+    let path = std::env::temp_dir().join(format!("mxt-policy-nope-{}.mxtckpt", std::process::id()));
+    for name in ["transformer-v2", "token-v2-c"] {
+        let (train, _) = data(name, 1, 0);
+        let c = ModelConfig { position_embedding: false, ..small(name, &train, 16, 0, 1, 8) };
+        let t = Trainer::<CpuTrain>::new(c.clone(), TrainOptions::default(), &dev).unwrap();
+        t.checkpoint(None).save(&path).unwrap();
+        let back = Checkpoint::load(&path).unwrap();
+        assert!(!back.header.model.position_embedding, "{name}: the switch is not stored");
+        back.model::<Cpu>(&dev, "nope").unwrap();
+    }
+    let _ = std::fs::remove_file(&path);
+    // A header written before the switch existed reads as "with position embedding".
+    let mut json = serde_json::to_value(&with).unwrap();
+    json.as_object_mut().unwrap().remove("position_embedding");
+    let old: ModelConfig = serde_json::from_value(json).unwrap();
+    assert!(old.position_embedding);
 }

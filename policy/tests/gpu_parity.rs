@@ -19,10 +19,19 @@ fn small(model: &str) -> (ModelConfig, Dataset) {
         data: "synthetic".into(),
         model: model.into(),
         obs_config: None,
-        sizes: SizeOverrides { hidden: Some(64), layers: Some(2), d_model: Some(32), ffn: Some(64), heads: Some(2), token_dim: Some(8) },
+        sizes: SizeOverrides {
+            hidden: Some(64),
+            layers: Some(2),
+            d_model: Some(32),
+            ffn: Some(64),
+            heads: Some(2),
+            token_dim: Some(8),
+            ..Default::default()
+        },
         train_per_env: 4,
         held_out_per_env: 0,
         data_seed: 7,
+        init: None,
     };
     run_data(&spec).unwrap()
 }

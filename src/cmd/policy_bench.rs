@@ -58,6 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         train_per_env: args.samples_per_env,
         held_out_per_env: 0,
         data_seed: args.seed,
+        init: None,
     };
     let (config, data) = run_data(&spec)?;
     let options = TrainOptions { batch_size: args.batch, seed: args.seed, ..Default::default() };

@@ -82,6 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             train_per_env: args.batch.div_ceil(6).max(2),
             held_out_per_env: 0,
             data_seed: args.seed,
+            init: None,
         };
         let (config, data) = run_data(&spec)?;
         let mut rng = Rng::derived(args.seed, "parity-batch");

@@ -82,6 +82,15 @@ pub struct Args {
     /// Override the tokenized models' token embedding size.
     #[arg(long)]
     pub token_dim: Option<usize>,
+    /// Rows to build the model for (default: the data's largest environment); more lets the policy run on larger bodies than it was trained on.
+    #[arg(long)]
+    pub max_rows: Option<usize>,
+    /// Transformers without the learned position embedding (the paper's "w/o PE" ablation).
+    #[arg(long)]
+    pub no_position_embedding: bool,
+    /// Fine-tune: start from this BC checkpoint's weights and model config (fresh optimizer, step 0; with --resume, a checkpoint already in --out wins).
+    #[arg(long)]
+    pub init: Option<std::path::PathBuf>,
     /// Backend: ndarray (CPU) or wgpu (GPU; needs a build with `--features gpu`).
     #[arg(long, default_value = "ndarray")]
     pub backend: String,
@@ -117,10 +126,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ffn: args.ffn,
             heads: args.heads,
             token_dim: args.token_dim,
+            max_rows: args.max_rows,
+            position_embedding: args.no_position_embedding.then_some(false),
         },
         train_per_env: args.samples_per_env,
         held_out_per_env: args.held_out_per_env,
         data_seed: args.data_seed,
+        init: args.init.as_ref().map(|p| p.display().to_string()),
     };
     let mut options = TrainOptions {
         steps: args.steps,

@@ -136,6 +136,7 @@ fn config(args: &Args) -> anyhow::Result<PpoConfig> {
     }
     let base = expert::preset_config(&args.preset)?;
     let stage = ExpertStage {
+        kept: None,
         steps: args.steps,
         preset: args.preset.clone(),
         num_envs: args.num_envs,

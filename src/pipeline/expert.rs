@@ -145,6 +145,75 @@ pub fn load(experts: &Path, env: &str) -> anyhow::Result<Expert<Cpu>> {
     Ok(load_expert::<CpuTrain>(&path, &Default::default())?)
 }
 
+/// What a kept expert's `summary.json` says of its training.
+pub struct KeptExpert {
+    pub env_steps: u64,
+    pub updates: u64,
+    /// Wall seconds of the run that trained it.
+    pub wall_s: f64,
+    pub rollout_steps_per_s: f64,
+    pub sgd_s: f64,
+    /// Rollout and update seconds of every update (its learning.csv; the wall time without one).
+    pub train_s: f64,
+}
+
+/// Takes the kept expert of `env` from `kept` (`KEPT/ENV/`, as
+/// `mxt train-expert` or docs/experts/ leave it) into the run's expert
+/// directory `dir`: its policy file (checked to be the expert of `env`) and,
+/// when present, its `summary.json` and learning curve (`learning.csv`,
+/// `learning.png`). Every file is copied atomically; nothing is trained.
+pub fn adopt_kept(kept: &Path, env: &str, dir: &Path) -> anyhow::Result<KeptExpert> {
+    let from = kept.join(env);
+    let src = RunFiles::in_dir(&from);
+    let policy = expert_file(kept, env);
+    if !policy.is_file() {
+        bail!(
+            "expert.kept '{}': no kept expert for '{env}' (neither {} nor {} exists; relative paths are taken from the current directory)",
+            kept.display(),
+            src.checkpoint.display(),
+            src.policy.display()
+        );
+    }
+    // Refuses the expert of another environment before anything is copied.
+    load(kept, env)?;
+    let summary: Option<RunSummary> = match std::fs::read_to_string(&src.summary) {
+        Ok(text) => Some(
+            serde_json::from_str(&text).with_context(|| format!("{}: not a summary.json of `mxt train-expert`", src.summary.display()))?,
+        ),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(e).with_context(|| format!("reading {}", src.summary.display())),
+    };
+    let rows = mxt_policy::ppo::trainer::read_metrics(&src.metrics, summary.as_ref().map_or(u64::MAX, |s| s.updates))?;
+    let dst = RunFiles::in_dir(dir);
+    let copy = |a: &Path, b: &Path| -> anyhow::Result<()> {
+        let bytes = std::fs::read(a).with_context(|| format!("reading {}", a.display()))?;
+        mxt_compiler::atomic::write_atomic(b, &bytes)?;
+        Ok(())
+    };
+    for (a, b) in [(&src.metrics, &dst.metrics), (&src.plot, &dst.plot), (&src.summary, &dst.summary)] {
+        if a.is_file() {
+            copy(a, b)?;
+        }
+    }
+    // The policy file goes last: its presence is what later stages load.
+    let target = if policy == src.checkpoint { &dst.checkpoint } else { &dst.policy };
+    copy(&policy, target)?;
+    let (rollout_s, sgd_s) = mxt_policy::ppo::trainer::training_seconds(&rows);
+    // Without a summary (some kept runs were continued by hand), the learning curve tells the steps.
+    let last = rows.last();
+    Ok(KeptExpert {
+        env_steps: summary.as_ref().map_or(last.map_or(0, |r| r.env_steps), |s| s.env_steps),
+        updates: summary.as_ref().map_or(last.map_or(0, |r| r.update), |s| s.updates),
+        wall_s: summary.as_ref().map_or(f64::NAN, |s| s.wall_s),
+        rollout_steps_per_s: summary.as_ref().map_or_else(
+            || if rollout_s > 0.0 { last.map_or(0, |r| r.env_steps) as f64 / rollout_s } else { f64::NAN },
+            |s| s.rollout_steps_per_s,
+        ),
+        sgd_s: summary.as_ref().map_or(sgd_s, |s| s.sgd_s),
+        train_s: if rollout_s + sgd_s > 0.0 { rollout_s + sgd_s } else { summary.as_ref().map_or(f64::NAN, |s| s.wall_s) },
+    })
+}
+
 /// Deterministic actions of the experts (by environment name) for `view`.
 pub fn expert_actions(experts: &std::collections::HashMap<String, Expert<Cpu>>, view: &[&Env]) -> mxt_compiler::Result<Vec<Vec<f64>>> {
     view.iter()

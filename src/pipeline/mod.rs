@@ -93,15 +93,21 @@ pub struct ExpertRecord {
     pub env_steps: u64,
     pub updates: u64,
     /// Wall seconds of the process that finished the training (a resumed run counts only its own part).
+    #[serde(deserialize_with = "nan_if_null")]
     pub wall_s: f64,
     /// Environment steps per second in rollouts (policy inference included), over all updates.
+    #[serde(deserialize_with = "nan_if_null")]
     pub env_steps_per_s: f64,
     /// Seconds of gradient updates, over all updates.
+    #[serde(deserialize_with = "nan_if_null")]
     pub sgd_s: f64,
     pub resumed: bool,
     /// Rollout and update seconds of every update, across resumes (learning.csv).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "nan_if_null")]
     pub train_s: f64,
+    /// The directory the expert was taken from (`expert.kept`); `None` when this run trained it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kept: Option<String>,
 }
 
 /// An evaluated policy on the preset's environments.
@@ -170,6 +176,12 @@ pub struct BcRecord {
     pub wall_s: f64,
 }
 
+/// JSON has no NaN: serde_json writes an unknown figure (a kept expert
+/// without its training summary) as `null`, read back here as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 {
@@ -177,6 +189,13 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
     } else {
         s / n as f64
     }
+}
+
+/// The goal seed of every evaluation of a run with seed `seed`: `mxt eval
+/// --seed` with it plays the same goals (episodes 0 to K - 1 of each
+/// environment's evaluation goal set).
+pub fn eval_seed(seed: u64) -> u64 {
+    mxt_sim::rng::Rng::derived(seed, "pipeline-eval").next_u64()
 }
 
 /// Reads a JSON artifact, `None` when it does not exist.
@@ -212,8 +231,13 @@ fn bar(len: u64, what: &str, progress: bool) -> ProgressBar {
 struct Run<'a> {
     preset: &'a Preset,
     dir: Layout,
+    /// The training environments (experts, datasets, BC).
     names: Vec<String>,
     scenes: Vec<Scene>,
+    /// The evaluation environments of the distilled policies and baselines
+    /// (`eval.division` / `eval.envs`; the training ones by default).
+    eval_names: Vec<String>,
+    eval_scenes: Vec<Scene>,
     opts: &'a RunOptions,
 }
 
@@ -229,7 +253,9 @@ impl Run<'_> {
         if marker.is_file() {
             return Ok(());
         }
-        let s = crate::cmd::compile::compile_envs(envs, &self.names, false, &self.dir.compiled())?;
+        let mut all = self.names.clone();
+        all.extend(self.eval_names.iter().filter(|n| !self.names.contains(n)).cloned());
+        let s = crate::cmd::compile::compile_envs(envs, &all, false, &self.dir.compiled())?;
         if let Some((name, err)) = s.failed.first() {
             bail!("compiling {name}: {err}");
         }
@@ -250,6 +276,23 @@ impl Run<'_> {
                 eprintln!("  expert {}/{}: {name}", i + 1, self.scenes.len());
             }
             let dir = self.dir.experts().join(name);
+            if let Some(kept) = &p.expert.kept {
+                let k = expert::adopt_kept(Path::new(kept), name, &dir)?;
+                let r = ExpertRecord {
+                    env: name.clone(),
+                    env_steps: k.env_steps,
+                    updates: k.updates,
+                    wall_s: k.wall_s,
+                    env_steps_per_s: k.rollout_steps_per_s,
+                    sgd_s: k.sgd_s,
+                    resumed: false,
+                    train_s: k.train_s,
+                    kept: Some(kept.clone()),
+                };
+                write_json(&marker, &r)?;
+                records.push(r);
+                continue;
+            }
             let resumed = mxt_policy::ppo::RunFiles::in_dir(&dir).checkpoint.exists();
             let t0 = Instant::now();
             let s = expert::train(scene, &p.expert, p.seed, p.episode_length, &dir, self.opts.progress)
@@ -266,6 +309,7 @@ impl Run<'_> {
                 sgd_s,
                 resumed,
                 train_s: rollout_s + sgd_s,
+                kept: None,
             };
             write_json(&marker, &r)?;
             records.push(r);
@@ -273,8 +317,8 @@ impl Run<'_> {
         Ok(records)
     }
 
-    fn envs_for(&self, cfg: &EnvConfig) -> anyhow::Result<Vec<Env>> {
-        self.scenes
+    fn envs_for(&self, scenes: &[Scene], cfg: &EnvConfig) -> anyhow::Result<Vec<Env>> {
+        scenes
             .iter()
             .map(|s| {
                 let mut e = Env::new(s, cfg).with_context(|| format!("environment '{}'", s.model))?;
@@ -287,7 +331,7 @@ impl Run<'_> {
     }
 
     fn eval_seed(&self) -> u64 {
-        mxt_sim::rng::Rng::derived(self.preset.seed, "pipeline-eval").next_u64()
+        eval_seed(self.preset.seed)
     }
 
     fn expert_eval(&self) -> anyhow::Result<PolicyEval> {
@@ -299,7 +343,7 @@ impl Run<'_> {
         for n in &self.names {
             experts.insert(n.clone(), expert::load(&self.dir.experts(), n)?);
         }
-        let envs = self.envs_for(&expert::expert_env_config())?;
+        let envs = self.envs_for(&self.scenes, &expert::expert_env_config())?;
         let k = self.preset.expert.eval_episodes;
         let b = bar((k * envs.len()) as u64, "expert episodes", self.opts.progress);
         let mut act = |view: &[&Env]| expert::expert_actions(&experts, view);
@@ -339,29 +383,53 @@ impl Run<'_> {
         Ok(r)
     }
 
+    /// Rows the model `run` must be built for: the largest of the training
+    /// and evaluation environments in its observation config (a model that
+    /// would not run on an evaluation body is sized for it up front).
+    fn rows_needed(&self, run: &preset::ModelRun) -> anyhow::Result<usize> {
+        let mut rows = 0;
+        for s in self.scenes.iter().chain(&self.eval_scenes) {
+            let mtg = mxt_compiler::mtg::build_mtg(s).with_context(|| format!("the MTG of '{}'", s.model))?;
+            let g = mxt_policy::graph::EnvGraph::new(&mtg, &run.obs.config).with_context(|| format!("environment '{}'", s.model))?;
+            rows = rows.max(g.rows());
+        }
+        Ok(rows)
+    }
+
     fn distill(&self) -> anyhow::Result<Vec<BcRecord>> {
         let bc = &self.preset.bc;
         let mut out = Vec::new();
-        for model in &bc.models {
-            let spec_obs = ObsSpec::of_model(model)?;
+        for name in &bc.models {
+            let run = self.preset.model_run(name)?;
+            let mut sizes = run.sizes.clone();
+            if sizes.max_rows.is_none() && run.init.is_none() && self.eval_names != self.names {
+                sizes.max_rows = Some(self.rows_needed(&run)?);
+            }
             for &seed in &bc.seeds {
-                let dir = self.dir.bc_run(model, seed);
-                let marker = self.dir.marker(&format!("distill-{model}-s{seed}"));
+                let dir = self.dir.bc_run(name, seed);
+                let marker = self.dir.marker(&format!("distill-{name}-s{seed}"));
                 if let Some(r) = read_json::<BcRecord>(&marker)? {
                     out.push(r);
                     continue;
                 }
                 if self.opts.progress {
-                    eprintln!("  distill {model} seed {seed}");
+                    eprintln!("  distill {name} seed {seed}");
+                }
+                let init = run.init.as_ref().map(|p| p.replace("{seed}", &seed.to_string()));
+                if let Some(p) = &init {
+                    if !Path::new(p).is_file() {
+                        bail!("bc.variants.{name}.init: no checkpoint {p} (for seed {seed}; relative paths are taken from the current directory)");
+                    }
                 }
                 let spec = RunSpec {
-                    data: format!("mcap:{}", self.dir.data().join(spec_obs.dir_name()).display()),
-                    model: model.clone(),
-                    obs_config: None,
-                    sizes: bc.sizes.get(model).cloned().unwrap_or_default(),
-                    train_per_env: usize::try_from(self.preset.collect.transitions).unwrap_or(usize::MAX),
+                    data: format!("mcap:{}", self.dir.data().join(run.obs.dir_name()).display()),
+                    model: run.model.clone(),
+                    obs_config: run.obs_config.clone(),
+                    sizes: sizes.clone(),
+                    train_per_env: usize::try_from(run.transitions).unwrap_or(usize::MAX),
                     held_out_per_env: bc.held_out_per_env,
                     data_seed: 0,
+                    init,
                 };
                 let mut options = TrainOptions {
                     steps: bc.steps,
@@ -375,8 +443,8 @@ impl Run<'_> {
                 let resume = mxt_policy::train::RunFiles::in_dir(&dir).checkpoint.exists();
                 let t0 = Instant::now();
                 let summary = mxt_policy::train::run::<CpuTrain>(&spec, &options, &dir, resume, self.opts.progress, &Default::default())
-                    .with_context(|| format!("distilling {model} (seed {seed})"))?;
-                let r = BcRecord { model: model.clone(), seed, summary, wall_s: t0.elapsed().as_secs_f64() };
+                    .with_context(|| format!("distilling {name} (seed {seed})"))?;
+                let r = BcRecord { model: name.clone(), seed, summary, wall_s: t0.elapsed().as_secs_f64() };
                 write_json(&marker, &r)?;
                 out.push(r);
             }
@@ -391,7 +459,7 @@ impl Run<'_> {
         }
         let mut pol = evaluate::Policy::named(policy, seed)?;
         let cfg = pol.env_config(&expert::expert_env_config());
-        let envs = self.envs_for(&cfg)?;
+        let envs = self.envs_for(&self.eval_scenes, &cfg)?;
         let k = self.preset.eval.episodes;
         let b = bar((k * envs.len()) as u64, &format!("{label} episodes"), self.opts.progress);
         let mut act = |view: &[&Env]| pol.act(view);
@@ -453,9 +521,14 @@ pub fn run(preset: &Preset, opts: &RunOptions) -> anyhow::Result<Outcome> {
         Err(e) => return Err(e).with_context(|| format!("reading {}", dir.preset().display())),
     }
     let envs = EnvResolver::load()?;
+    let scenes_of = |names: &[String]| {
+        names.iter().map(|n| envs.scene(n).with_context(|| format!("environment '{n}'"))).collect::<anyhow::Result<Vec<_>>>()
+    };
     let names = preset.env_names(envs.catalogue())?;
-    let scenes = names.iter().map(|n| envs.scene(n).with_context(|| format!("environment '{n}'"))).collect::<anyhow::Result<Vec<_>>>()?;
-    let r = Run { preset, dir, names, scenes, opts };
+    let scenes = scenes_of(&names)?;
+    let eval_names = preset.eval_names(envs.catalogue())?;
+    let eval_scenes = if eval_names == names { scenes.clone() } else { scenes_of(&eval_names)? };
+    let r = Run { preset, dir, names, scenes, eval_names, eval_scenes, opts };
     let stop = |i: usize| opts.stop_after.as_deref() == Some(STAGES[i]);
     let stopped = |i: usize| Outcome { stopped_after: STAGES[i], table: None, report: None };
 
@@ -464,7 +537,10 @@ pub fn run(preset: &Preset, opts: &RunOptions) -> anyhow::Result<Outcome> {
     if stop(0) {
         return Ok(stopped(0));
     }
-    r.say(1, &format!("PPO, {} env steps each", preset.expert.steps));
+    match &preset.expert.kept {
+        Some(k) => r.say(1, &format!("kept experts from {k}")),
+        None => r.say(1, &format!("PPO, {} env steps each", preset.expert.steps)),
+    }
     let experts = r.experts()?;
     if stop(1) {
         return Ok(stopped(1));
@@ -494,6 +570,7 @@ pub fn run(preset: &Preset, opts: &RunOptions) -> anyhow::Result<Outcome> {
     let inputs = report::Inputs {
         preset,
         names: &r.names,
+        eval_names: &r.eval_names,
         experts: &experts,
         expert_eval: &expert_eval,
         collected: &collected,

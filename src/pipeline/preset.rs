@@ -16,7 +16,18 @@ const BUILT_IN: &[(&str, &str)] = &[
     ("tiny", include_str!("../../assets/pipeline/tiny.toml")),
     ("proficient", include_str!("../../assets/pipeline/proficient.toml")),
     ("paper", include_str!("../../assets/pipeline/paper.toml")),
+    ("zero_shot_morph", include_str!("../../assets/pipeline/zero_shot_morph.toml")),
+    ("zero_shot_task", include_str!("../../assets/pipeline/zero_shot_task.toml")),
+    ("ood", include_str!("../../assets/pipeline/ood.toml")),
+    ("finetune_morph", include_str!("../../assets/pipeline/finetune_morph.toml")),
+    ("position_embedding", include_str!("../../assets/pipeline/position_embedding.toml")),
+    ("node_features", include_str!("../../assets/pipeline/node_features.toml")),
 ];
+
+/// The names of the built-in presets.
+pub fn built_in_names() -> Vec<&'static str> {
+    BUILT_IN.iter().map(|(n, _)| *n).collect()
+}
 
 /// A whole pipeline run's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,13 +52,37 @@ pub struct Preset {
     pub collect: CollectStage,
     pub bc: BcStage,
     pub eval: EvalStage,
+    /// The paper's numbers for this experiment, shown beside ours in the report.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paper: Option<PaperNumbers>,
+}
+
+/// Numbers copied from the paper (Furuta et al., ICLR 2023) for the report.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperNumbers {
+    /// Where they are: the table's label and row (e.g. `tab:distillation, row In-Distribution`).
+    pub table: String,
+    /// Per policy of the run (`bc.models` entry or baseline): the paper's
+    /// normalized final distance (mean over its seeds).
+    pub values: BTreeMap<String, f64>,
+    /// The paper's std over seeds, where it gives one.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub std: BTreeMap<String, f64>,
 }
 
 /// PPO experts, one per environment (`mxt train-expert`'s settings).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExpertStage {
-    /// Environment steps per expert.
+    /// A directory of kept experts (`KEPT/ENV/policy.mxtexp` or
+    /// `KEPT/ENV/expert.mxtppo`, as `docs/experts/` holds them): the stage
+    /// uses them as they are and trains nothing. A relative path is taken
+    /// from the current directory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kept: Option<String>,
+    /// Environment steps per expert (ignored with `kept`).
+    #[serde(default)]
     pub steps: u64,
     /// `cpu` or `brax` (`mxt train-expert --preset`).
     #[serde(default = "cpu")]
@@ -130,9 +165,51 @@ pub struct BcStage {
     /// Held-out samples per environment (whole episodes from the end).
     #[serde(default = "held_out")]
     pub held_out_per_env: usize,
-    /// Per model preset, size overrides (smaller models for quick runs).
+    /// Per model (preset or variant), size overrides (smaller models for quick runs).
     #[serde(default)]
     pub sizes: BTreeMap<String, SizeOverrides>,
+    /// Named variants of a model preset, listed in `models` by their name:
+    /// another observation config, no position embedding, fine-tuning.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub variants: BTreeMap<String, Variant>,
+}
+
+/// A model preset with other settings (`[bc.variants.NAME]`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    /// The model preset (`mxt train-bc --list-models`).
+    pub model: String,
+    /// Observation config other than the preset's (an MTG config of the same
+    /// kind; the datasets then record it too).
+    #[serde(default)]
+    pub obs: Option<String>,
+    /// `false`: no position embedding (transformers; the paper's "w/o PE").
+    #[serde(default)]
+    pub position_embedding: Option<bool>,
+    /// Fine-tuning: the BC checkpoint each seed starts from; `{seed}` is
+    /// replaced by the run's seed. A relative path is taken from the current directory.
+    #[serde(default)]
+    pub init: Option<String>,
+    /// Training transitions per environment taken from the datasets (evenly
+    /// spaced; at most `collect.transitions`): the paper's 4k / 8k / 12k data sizes.
+    #[serde(default)]
+    pub transitions: Option<u64>,
+}
+
+/// What one entry of `bc.models` trains.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelRun {
+    /// The name in `bc.models` (a preset or a variant): run directories and reports use it.
+    pub name: String,
+    pub model: String,
+    pub obs: ObsSpec,
+    /// `Some` when the variant changes the preset's observation config.
+    pub obs_config: Option<String>,
+    pub sizes: SizeOverrides,
+    pub init: Option<String>,
+    /// Training transitions per environment.
+    pub transitions: u64,
 }
 
 /// Evaluation of the distilled policies and the baselines on the environments.
@@ -141,6 +218,12 @@ pub struct BcStage {
 pub struct EvalStage {
     /// Episodes per environment.
     pub episodes: usize,
+    /// Evaluate on this division instead of the training environments (zero-shot splits).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub division: Option<String>,
+    /// Evaluate on these environments instead of the training environments.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub envs: Vec<String>,
     /// Baseline policies: `random` and/or `zero`.
     #[serde(default = "baselines")]
     pub baselines: Vec<String>,
@@ -219,8 +302,7 @@ impl Preset {
         }
         let path = Path::new(name_or_path);
         if !path.is_file() {
-            let names: Vec<&str> = BUILT_IN.iter().map(|(n, _)| *n).collect();
-            bail!("--preset '{name_or_path}': neither a built-in preset ({}) nor a preset file", names.join(", "));
+            bail!("--preset '{name_or_path}': neither a built-in preset ({}) nor a preset file", built_in_names().join(", "));
         }
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         Preset::parse(&text, &path.display().to_string())
@@ -237,8 +319,11 @@ impl Preset {
         if self.division.is_some() != self.envs.is_empty() {
             bail!("give exactly one of `division` or `envs`");
         }
-        if self.expert.steps == 0 || self.expert.eval_episodes == 0 {
-            bail!("expert.steps and expert.eval_episodes must be positive");
+        if (self.expert.kept.is_none() && self.expert.steps == 0) || self.expert.eval_episodes == 0 {
+            bail!("expert.steps (unless expert.kept names kept experts) and expert.eval_episodes must be positive");
+        }
+        if self.expert.kept.as_deref().is_some_and(|k| k.trim().is_empty()) {
+            bail!("expert.kept must name a directory");
         }
         if self.collect.transitions == 0 {
             bail!("collect.transitions must be positive");
@@ -250,10 +335,25 @@ impl Preset {
             bail!("bc.lr must be a positive number");
         }
         for m in &self.bc.models {
-            ObsSpec::of_model(m)?;
+            self.model_run(m)?;
         }
         if let Some(m) = self.bc.sizes.keys().find(|m| !self.bc.models.contains(m)) {
             bail!("bc.sizes names model '{m}', which bc.models does not train");
+        }
+        if let Some(m) = self.bc.variants.keys().find(|m| !self.bc.models.contains(m)) {
+            bail!("bc.variants defines '{m}', which bc.models does not train");
+        }
+        if self.eval.division.is_some() && !self.eval.envs.is_empty() {
+            bail!("eval: give at most one of `division` or `envs`");
+        }
+        if let Some(p) = &self.paper {
+            let known = |k: &String| self.bc.models.contains(k) || self.eval.baselines.contains(k);
+            if let Some(k) = p.values.keys().chain(p.std.keys()).find(|k| !known(k)) {
+                bail!("paper.values names '{k}', which is neither in bc.models nor in eval.baselines");
+            }
+            if let Some((k, v)) = p.values.iter().chain(&p.std).find(|(_, v)| !v.is_finite() || **v < 0.0) {
+                bail!("paper.values.{k} = {v}: expected a non-negative number");
+            }
         }
         if self.eval.episodes == 0 {
             bail!("eval.episodes must be positive");
@@ -283,12 +383,75 @@ impl Preset {
         }
     }
 
+    /// The evaluation environments: `eval.division` or `eval.envs`, else the training environments.
+    pub fn eval_names(&self, catalogue: &Catalogue) -> anyhow::Result<Vec<String>> {
+        match &self.eval.division {
+            Some(d) => Ok(catalogue.division(d)?.into_iter().map(String::from).collect()),
+            None if !self.eval.envs.is_empty() => {
+                for n in &self.eval.envs {
+                    catalogue.entry(n).with_context(|| format!("eval.envs: '{n}'"))?;
+                }
+                Ok(self.eval.envs.clone())
+            }
+            None => self.env_names(catalogue),
+        }
+    }
+
+    /// What the entry `name` of `bc.models` trains: a model preset as it is,
+    /// or a `[bc.variants.NAME]`.
+    pub fn model_run(&self, name: &str) -> anyhow::Result<ModelRun> {
+        let sizes = self.bc.sizes.get(name).cloned().unwrap_or_default();
+        let Some(v) = self.bc.variants.get(name) else {
+            return Ok(ModelRun {
+                name: name.to_string(),
+                model: name.to_string(),
+                obs: ObsSpec::of_model(name)?,
+                obs_config: None,
+                sizes,
+                init: None,
+                transitions: self.collect.transitions,
+            });
+        };
+        if mxt_policy::model::PRESETS.iter().any(|(p, _)| *p == name) {
+            bail!("bc.variants.{name}: a variant cannot take a model preset's name");
+        }
+        let base = ObsSpec::of_model(&v.model).with_context(|| format!("bc.variants.{name}"))?;
+        let obs = match &v.obs {
+            Some(o) => ObsSpec::parse(o).with_context(|| format!("bc.variants.{name}"))?,
+            None => base.clone(),
+        };
+        if obs.history != 1 {
+            bail!("bc.variants.{name}: `obs` is a config name; the history comes from the model preset");
+        }
+        let obs = ObsSpec { history: base.history, ..obs };
+        let mut sizes = sizes;
+        if v.position_embedding.is_some() {
+            sizes.position_embedding = v.position_embedding;
+        }
+        if v.init.as_deref().is_some_and(|p| p.trim().is_empty()) {
+            bail!("bc.variants.{name}: init must name a checkpoint");
+        }
+        let transitions = v.transitions.unwrap_or(self.collect.transitions);
+        if transitions == 0 || transitions > self.collect.transitions {
+            bail!("bc.variants.{name}: transitions {transitions} must be between 1 and collect.transitions ({})", self.collect.transitions);
+        }
+        Ok(ModelRun {
+            name: name.to_string(),
+            model: v.model.clone(),
+            obs_config: (obs != base).then(|| obs.config.clone()),
+            obs,
+            sizes,
+            init: v.init.clone(),
+            transitions,
+        })
+    }
+
     /// The observation configs the datasets hold: `collect.obs`, plus
     /// whatever the BC models read, sorted, without repeats.
     pub fn obs_specs(&self) -> anyhow::Result<Vec<ObsSpec>> {
         let mut v: Vec<ObsSpec> = self.collect.obs.iter().map(|o| ObsSpec::parse(o)).collect::<anyhow::Result<_>>()?;
         for m in &self.bc.models {
-            v.push(ObsSpec::of_model(m)?);
+            v.push(self.model_run(m)?.obs);
         }
         v.sort();
         v.dedup();
@@ -320,6 +483,26 @@ mod tests {
         assert_eq!(paper.collect.transitions, 12_000);
         assert_eq!(paper.bc.seeds.len(), 4);
         assert_eq!(paper.expert.eval_episodes, 64);
+        // The experiments' splits, their paper numbers and their variants.
+        let p = Preset::load("zero_shot_morph").unwrap();
+        let (train, test) = (p.env_names(&catalogue).unwrap(), p.eval_names(&catalogue).unwrap());
+        assert_eq!((train.len(), test.len()), (38, 12));
+        assert!(
+            train.iter().all(|n| !test.contains(n)) && train.iter().chain(&test).all(|n| paper.env_names(&catalogue).unwrap().contains(n))
+        );
+        assert_eq!(p.paper.as_ref().unwrap().values["transformer-v2"], 0.4066);
+        let nf = Preset::load("node_features").unwrap();
+        let specs = nf.obs_specs().unwrap();
+        assert_eq!(specs.len(), 8);
+        assert!(specs.iter().all(|s| s.config.starts_with("mtg_v2_base") && s.history == 1), "{specs:?}");
+        let pe = Preset::load("position_embedding").unwrap().model_run("transformer-v2-nope").unwrap();
+        assert_eq!(pe.sizes.position_embedding, Some(false));
+        let ft = Preset::load("finetune_morph").unwrap();
+        let r = ft.model_run("transformer-v2-4k-ft").unwrap();
+        assert_eq!(r.transitions, 4000);
+        assert_eq!(r.init.as_deref(), Some("out/pipeline-zero_shot_morph/bc/transformer-v2-s{seed}/checkpoint.mxtckpt"));
+        assert!(ft.model_run("mlp-12k-scratch").unwrap().init.is_none());
+        assert_eq!(ft.bc.models.len(), 12);
     }
 
     #[test]
@@ -332,5 +515,25 @@ mod tests {
         assert!(ObsSpec::parse("mtg_v2_base_m:0").is_err());
         assert!(ObsSpec::parse("mtg_v9").unwrap_err().to_string().contains("unknown config"));
         assert_eq!(ObsSpec::parse("mtg_v2_base_m:3").unwrap().dir_name(), "mtg_v2_base_m_h3");
+        // Variants, evaluation splits and paper numbers are checked when the preset is read.
+        let variant = |body: &str| {
+            let text = good.replace(r#"models = ["#, r#"models = ["v", "#) + "\n[bc.variants.v]\n" + body;
+            Preset::parse(&text, "v.toml").map(|_| ()).map_err(|e| format!("{e:#}"))
+        };
+        assert!(variant("model = \"transformer-v2\"\nposition_embedding = false\n").is_ok());
+        assert!(variant("model = \"no-such\"\n").unwrap_err().contains("no-such"));
+        assert!(variant("model = \"transformer-v2\"\nobs = \"mtg_v9\"\n").unwrap_err().contains("unknown config"));
+        assert!(variant("model = \"transformer-v2\"\ntransitions = 999999999\n").unwrap_err().contains("collect.transitions"));
+        assert!(variant("model = \"transformer-v2\"\nbogus = 1\n").unwrap_err().contains("bogus"));
+        let e = format!("{:#}", Preset::parse(&format!("{good}\n[bc.variants.w]\nmodel = \"mlp\"\n"), "w.toml").unwrap_err());
+        assert!(e.contains("'w'") && e.contains("bc.models"), "{e}");
+        let e = format!(
+            "{:#}",
+            Preset::parse(&good.replace("[eval]\n", "[eval]\ndivision = \"x\"\nenvs = [\"ant_reach_2\"]\n"), "e.toml").unwrap_err()
+        );
+        assert!(e.contains("at most one"), "{e}");
+        let e =
+            format!("{:#}", Preset::parse(&format!("{good}\n[paper]\ntable = \"t\"\n[paper.values]\ngnn = 0.4\n"), "p.toml").unwrap_err());
+        assert!(e.contains("'gnn'"), "{e}");
     }
 }

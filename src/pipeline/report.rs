@@ -14,6 +14,8 @@ use super::{BcRecord, CollectRecord, ExpertRecord, Layout, PolicyEval};
 pub struct Inputs<'a> {
     pub preset: &'a Preset,
     pub names: &'a [String],
+    /// The evaluation environments of the distilled policies and baselines.
+    pub eval_names: &'a [String],
     pub experts: &'a [ExpertRecord],
     pub expert_eval: &'a PolicyEval,
     pub collected: &'a CollectRecord,
@@ -38,7 +40,13 @@ fn groups(p: &Preset, expert: &PolicyEval, evals: &[PolicyEval]) -> Vec<(String,
         let (sr, _) = mean_std(&runs.iter().map(|e| e.success_rate()).collect::<Vec<_>>());
         rows.push((m.clone(), d, sd, sr, runs.len()));
     }
-    rows.push(("expert (PPO, per environment)".to_string(), expert.normalized_distance(), 0.0, expert.success_rate(), 1));
+    // On a zero-shot split the experts exist only for the training environments.
+    let label = if p.eval.division.is_some() || !p.eval.envs.is_empty() {
+        "expert (PPO, training environments)"
+    } else {
+        "expert (PPO, per environment)"
+    };
+    rows.push((label.to_string(), expert.normalized_distance(), 0.0, expert.success_rate(), 1));
     for b in &p.eval.baselines {
         if let Some(e) = evals.iter().find(|e| e.policy == *b) {
             rows.push((b.clone(), e.normalized_distance(), 0.0, e.success_rate(), 1));
@@ -80,6 +88,19 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
         Some(d) => format!("division `{d}` ({} environments)", r.names.len()),
         None => format!("{} environments: {}", r.names.len(), r.names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")),
     };
+    let envs_what = if r.eval_names == r.names {
+        envs_what
+    } else {
+        let eval_what = match &p.eval.division {
+            Some(d) => format!("division `{d}` ({} environments)", r.eval_names.len()),
+            None => format!(
+                "{} environments: {}",
+                r.eval_names.len(),
+                r.eval_names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
+            ),
+        };
+        format!("training on {envs_what}; distilled policies and baselines evaluated on {eval_what}")
+    };
     let _ = writeln!(
         md,
         "Environments: {envs_what}. Seed {}. Episode length: {}. Metric: the paper's normalized final distance \
@@ -89,11 +110,23 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
     );
 
     let _ = writeln!(md, "## Experts (PPO)\n");
-    let _ = writeln!(
-        md,
-        "{} env steps per expert, preset `{}`; evaluation: {} deterministic episodes per environment.\n",
-        p.expert.steps, p.expert.preset, p.expert.eval_episodes
-    );
+    match &p.expert.kept {
+        Some(k) => {
+            let _ = writeln!(
+                md,
+                "Kept experts from `{k}`, used as they are (their own training settings are in each `experts/ENV/summary.json`); \
+                 evaluation: {} deterministic episodes per environment.\n",
+                p.expert.eval_episodes
+            );
+        }
+        None => {
+            let _ = writeln!(
+                md,
+                "{} env steps per expert, preset `{}`; evaluation: {} deterministic episodes per environment.\n",
+                p.expert.steps, p.expert.preset, p.expert.eval_episodes
+            );
+        }
+    }
     let _ = writeln!(
         md,
         "| environment | env steps | training time (s) | wall time of this run (s) | env steps/s in rollouts | norm. final distance | success rate |"
@@ -108,7 +141,13 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
             x.env_steps,
             f(x.train_s, 0),
             f(x.wall_s, 1),
-            if x.resumed { " (resumed)" } else { "" },
+            if x.kept.is_some() {
+                " (kept: its training run)"
+            } else if x.resumed {
+                " (resumed)"
+            } else {
+                ""
+            },
             f(x.env_steps_per_s, 0),
             e.map_or("–".into(), |e| f(e.normalized_distance, 4)),
             e.map_or("–".into(), |e| f(e.success_rate, 3)),
@@ -121,6 +160,10 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
     let _ = writeln!(md, "\nLearning curves (final distance of training episodes in blue, of deterministic evaluations in red, log scale, against env steps):\n");
     for x in r.experts {
         let src = dir.experts().join(&x.env).join("learning.png");
+        if x.kept.is_some() && !src.is_file() {
+            let _ = writeln!(md, "({}: the kept expert has no learning curve)", x.env);
+            continue;
+        }
         let dst = plots.join(format!("expert_{}.png", x.env));
         copy_plot(&src, &dst)?;
         let _ = writeln!(md, "![{}](plots/expert_{}.png)", x.env, x.env);
@@ -170,18 +213,54 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
     }
 
     let _ = writeln!(md, "\n## Evaluation\n");
-    let _ = writeln!(md, "{} episodes per environment (distilled policies and baselines).\n", p.eval.episodes);
-    let _ = writeln!(md, "| policy | norm. final distance (mean ± std over seeds) | success rate | runs |");
-    let _ = writeln!(md, "|---|---:|---:|---:|");
+    let _ = writeln!(
+        md,
+        "{} episodes per environment (distilled policies and baselines), goal seed {}: \
+         `mxt eval --envs ... --policy FILE --episodes {} --seed {}` plays the same goals.\n",
+        p.eval.episodes,
+        super::eval_seed(p.seed),
+        p.eval.episodes,
+        super::eval_seed(p.seed)
+    );
+    match &p.paper {
+        None => {
+            let _ = writeln!(md, "| policy | norm. final distance (mean ± std over seeds) | success rate | runs |");
+            let _ = writeln!(md, "|---|---:|---:|---:|");
+        }
+        Some(paper) => {
+            let _ = writeln!(
+                md,
+                "The paper's column is copied from Furuta et al. (ICLR 2023), {}: its budget (100k BC steps, 4 seeds, \
+                 its experts and simulator) may differ from this run's.\n",
+                paper.table
+            );
+            let _ = writeln!(md, "| policy | norm. final distance (mean ± std over seeds) | paper | success rate | runs |");
+            let _ = writeln!(md, "|---|---:|---:|---:|---:|");
+        }
+    }
     for (name, d, sd, sr, n) in groups(p, r.expert_eval, r.evals) {
         let dist = if n > 1 { format!("{} ± {}", f(d, 4), f(sd, 4)) } else { f(d, 4) };
-        let _ = writeln!(md, "| {name} | {dist} | {} | {n} |", f(sr, 3));
+        match &p.paper {
+            None => {
+                let _ = writeln!(md, "| {name} | {dist} | {} | {n} |", f(sr, 3));
+            }
+            Some(paper) => {
+                let theirs = match (paper.values.get(&name), paper.std.get(&name)) {
+                    (Some(v), Some(s)) => format!("{} ± {}", f(*v, 4), f(*s, 2)),
+                    (Some(v), None) => f(*v, 4),
+                    _ => "–".to_string(),
+                };
+                let _ = writeln!(md, "| {name} | {dist} | {theirs} | {} | {n} |", f(sr, 3));
+            }
+        }
     }
     let _ = writeln!(md, "\nPer environment (normalized final distance):\n");
     let cols: Vec<&PolicyEval> = std::iter::once(r.expert_eval).chain(r.evals.iter()).collect();
     let _ = writeln!(md, "| environment | {} |", cols.iter().map(|c| c.policy.as_str()).collect::<Vec<_>>().join(" | "));
     let _ = writeln!(md, "|---|{}", "---:|".repeat(cols.len()));
-    for n in r.names {
+    let mut rows: Vec<&String> = r.names.iter().collect();
+    rows.extend(r.eval_names.iter().filter(|n| !r.names.contains(n)));
+    for n in rows {
         let cells: Vec<String> =
             cols.iter().map(|c| c.envs.iter().find(|e| e.env == *n).map_or("–".to_string(), |e| f(e.normalized_distance, 4))).collect();
         let _ = writeln!(md, "| {n} | {} |", cells.join(" | "));

@@ -146,19 +146,30 @@ impl<B: Backend> EncoderLayer<B> {
 }
 
 /// The row encoder shared by every transformer model: learned position
-/// embedding (fixed row count), post-norm layers, final LayerNorm.
+/// embedding (fixed row count; absent in the paper's "w/o PE" ablation),
+/// post-norm layers, final LayerNorm.
 #[derive(Module, Debug)]
 pub struct Encoder<B: Backend> {
-    /// `[max_rows, d]`, standard normal at init.
-    pub position: Param<Tensor<B, 2>>,
+    /// `[max_rows, d]`, standard normal at init; `None` without position embedding.
+    pub position: Option<Param<Tensor<B, 2>>>,
     pub layers: Vec<EncoderLayer<B>>,
     pub norm: LayerNorm<B>,
 }
 
 impl<B: Backend> Encoder<B> {
-    pub fn new(rng: &mut Rng, max_rows: usize, d: usize, heads: usize, ffn: usize, layers: usize, device: &B::Device) -> Self {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        rng: &mut Rng,
+        max_rows: usize,
+        position_embedding: bool,
+        d: usize,
+        heads: usize,
+        ffn: usize,
+        layers: usize,
+        device: &B::Device,
+    ) -> Self {
         Encoder {
-            position: param2(rng, max_rows, d, Init::Normal(1.0), device),
+            position: position_embedding.then(|| param2(rng, max_rows, d, Init::Normal(1.0), device)),
             layers: (0..layers).map(|_| EncoderLayer::new(rng, d, heads, ffn, device)).collect(),
             norm: layer_norm(d, device),
         }
@@ -168,8 +179,10 @@ impl<B: Backend> Encoder<B> {
     /// Returns the encoding and each layer's attention weights.
     pub fn forward(&self, z0: Tensor<B, 3>, blocked: Tensor<B, 3, Bool>) -> (Tensor<B, 3>, Vec<Tensor<B, 4>>) {
         let [_, l, d] = z0.dims();
-        let pe = self.position.val().slice([0..l, 0..d]).unsqueeze_dim::<3>(0);
-        let mut x = z0 + pe;
+        let mut x = match &self.position {
+            Some(p) => z0 + p.val().slice([0..l, 0..d]).unsqueeze_dim::<3>(0),
+            None => z0,
+        };
         let mut weights = Vec::with_capacity(self.layers.len());
         for layer in &self.layers {
             let (y, w) = layer.forward(x, blocked.clone());

@@ -72,6 +72,15 @@ pub struct ModelConfig {
     pub bins: usize,
     /// Tokenized: LayerNorm after the embedding.
     pub token_layer_norm: bool,
+    /// Transformers: a learned position embedding added to the rows (the
+    /// paper's default; off for its "w/o PE" ablation). Checkpoints written
+    /// before this switch have one.
+    #[serde(default = "yes")]
+    pub position_embedding: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The presets `mxt train-bc --model` accepts, with what they are.
@@ -147,6 +156,7 @@ impl ModelConfig {
             token_dim: 64,
             bins: crate::mulaw::BINS,
             token_layer_norm: ln,
+            position_embedding: true,
         })
     }
 
@@ -186,12 +196,21 @@ impl ModelConfig {
         Ok(match c.kind {
             ModelKind::Mlp => Policy::Mlp(mlp::Mlp::new(rng, c.max_rows, c.width, c.hidden, c.layers, device)),
             ModelKind::Gnn => Policy::Gnn(gnn::Gnn::new(rng, c.width, c.hidden, c.layers, device)),
-            ModelKind::Transformer => {
-                Policy::Transformer(transformer::Transformer::new(rng, c.max_rows, c.width, c.d_model, c.heads, c.ffn, c.layers, device))
-            }
+            ModelKind::Transformer => Policy::Transformer(transformer::Transformer::new(
+                rng,
+                c.max_rows,
+                c.position_embedding,
+                c.width,
+                c.d_model,
+                c.heads,
+                c.ffn,
+                c.layers,
+                device,
+            )),
             ModelKind::Tokenized => Policy::Tokenized(tokenized::Tokenized::new(
                 rng,
                 c.max_rows,
+                c.position_embedding,
                 c.width,
                 c.token_dim,
                 c.bins,

@@ -42,6 +42,7 @@ impl<B: Backend> Tokenized<B> {
     pub fn new(
         rng: &mut Rng,
         max_rows: usize,
+        position_embedding: bool,
         width: usize,
         token_dim: usize,
         bins: usize,
@@ -57,7 +58,7 @@ impl<B: Backend> Tokenized<B> {
             tokens: param2(rng, bins, token_dim, Init::Normal(TOKEN_INIT_STD), device),
             project: dense(rng, width * token_dim, d, Init::LecunNormal, device),
             norm: layer_norm_after_embedding.then(|| layer_norm(d, device)),
-            encoder: Encoder::new(rng, max_rows, d, heads, ffn, layers, device),
+            encoder: Encoder::new(rng, max_rows, position_embedding, d, heads, ffn, layers, device),
             decode: dense(rng, 2 * d, outputs, Init::Uniform(0.0, 0.1), device),
             bins,
         }

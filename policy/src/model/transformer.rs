@@ -28,6 +28,7 @@ impl<B: Backend> Transformer<B> {
     pub fn new(
         rng: &mut Rng,
         max_rows: usize,
+        position_embedding: bool,
         width: usize,
         d: usize,
         heads: usize,
@@ -37,7 +38,7 @@ impl<B: Backend> Transformer<B> {
     ) -> Self {
         Transformer {
             embed: dense(rng, width, d, Init::Uniform(0.0, 0.1), device),
-            encoder: Encoder::new(rng, max_rows, d, heads, ffn, layers, device),
+            encoder: Encoder::new(rng, max_rows, position_embedding, d, heads, ffn, layers, device),
             decode: dense(rng, d + width, 1, Init::Uniform(0.0, 0.1), device),
             input_scale: (width as f64).sqrt(),
         }
