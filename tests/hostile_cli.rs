@@ -271,6 +271,12 @@ fn training_and_data_commands_survive_corrupt_files() {
         ("train-bc truncated mcap", vec!["train-bc", "--data", t, "--out", o, "--steps", "1"]),
         ("train-bc missing data", vec!["train-bc", "--data", "no-such.mcap", "--out", o, "--steps", "1"]),
         ("train-bc bad model", vec!["train-bc", "--data", t, "--model", "nope", "--out", o]),
+        ("train-bc noise init", vec!["train-bc", "--data", "synthetic:ant_reach_2", "--init", n, "--out", o, "--steps", "1"]),
+        (
+            "train-bc missing init",
+            vec!["train-bc", "--data", "synthetic:ant_reach_2", "--init", "no-such.mxtckpt", "--out", o, "--steps", "1"],
+        ),
+        ("train-bc zero rows", vec!["train-bc", "--data", "synthetic:ant_reach_2", "--max-rows", "0", "--out", o, "--steps", "1"]),
         ("train-expert unknown env", vec!["train-expert", "nope_reach_3", "--out", o]),
         ("train-expert bad preset", vec!["train-expert", "ant_reach_2", "--preset", "nope", "--out", o]),
         ("train-expert unknown division", vec!["train-expert", "--division", "nope", "--out", o]),
