@@ -10,7 +10,7 @@ use crate::pipeline::{run as run_pipeline, RunOptions, STAGES};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A built-in preset (assets/pipeline/*.toml: tiny, proficient, paper, zero_shot_morph, zero_shot_task, ood, finetune_morph, position_embedding, node_features) or the path of a preset file.
+    /// A built-in preset (assets/pipeline/*.toml: tiny, proficient, paper, zero_shot_morph, zero_shot_task, ood, finetune_morph, position_embedding, node_features, tokenized, unimal, push_task, push_ood) or the path of a preset file.
     #[arg(long)]
     pub preset: String,
     /// Run directory (default: out/pipeline-PRESET).

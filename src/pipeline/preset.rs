@@ -22,6 +22,10 @@ const BUILT_IN: &[(&str, &str)] = &[
     ("finetune_morph", include_str!("../../assets/pipeline/finetune_morph.toml")),
     ("position_embedding", include_str!("../../assets/pipeline/position_embedding.toml")),
     ("node_features", include_str!("../../assets/pipeline/node_features.toml")),
+    ("tokenized", include_str!("../../assets/pipeline/tokenized.toml")),
+    ("unimal", include_str!("../../assets/pipeline/unimal.toml")),
+    ("push_task", include_str!("../../assets/pipeline/push_task.toml")),
+    ("push_ood", include_str!("../../assets/pipeline/push_ood.toml")),
 ];
 
 /// The names of the built-in presets.
@@ -503,6 +507,11 @@ mod tests {
         assert_eq!(r.init.as_deref(), Some("out/pipeline-zero_shot_morph/bc/transformer-v2-s{seed}/checkpoint.mxtckpt"));
         assert!(ft.model_run("mlp-12k-scratch").unwrap().init.is_none());
         assert_eq!(ft.bc.models.len(), 12);
+        assert_eq!(Preset::load("unimal").unwrap().env_names(&catalogue).unwrap().len(), 60);
+        assert_eq!(Preset::load("tokenized").unwrap().bc.models.len(), 7);
+        for (name, test) in [("push_task", "push_task_test"), ("push_ood", "push_ood_test")] {
+            assert_eq!(Preset::load(name).unwrap().eval.division.as_deref(), Some(test));
+        }
     }
 
     #[test]
