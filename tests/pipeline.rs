@@ -290,7 +290,8 @@ fn pipeline_evaluates_other_bodies_trains_variants_and_fine_tunes() {
         .replace(r#"envs = ["ant_reach_2", "worm_touch_3"]"#, r#"envs = ["ant_reach_2"]"#)
         .replace(r#"models = ["transformer-v2", "mlp"]"#, r#"models = ["transformer-v2", "mlp", "v2-nope", "v2-jv"]"#)
         .replace("[eval]\nepisodes = 2\n", "[eval]\nepisodes = 2\nenvs = [\"ant_reach_2\", \"centipede_reach_3\"]\n")
-        + "\n[bc.variants.v2-nope]\nmodel = \"transformer-v2\"\nposition_embedding = false\n\n[bc.variants.v2-jv]\nmodel = \"transformer-v2\"\nobs = \"mtg_v2_base_jv_rp_rr_m\"\n";
+        + "\n[bc.variants.v2-nope]\nmodel = \"transformer-v2\"\nposition_embedding = false\n\n[bc.variants.v2-jv]\nmodel = \"transformer-v2\"\nobs = \"mtg_v2_base_jv_rp_rr_m\"\n"
+        + "\n[paper]\ntable = \"tab:test\"\n\n[paper.values]\ntransformer-v2 = 0.4066\nrandom = 1.1419\n\n[paper.std]\nrandom = 0.41\n";
     let file = root.join("first.toml");
     std::fs::write(&file, &first).unwrap();
     let run1 = root.join("run1");
@@ -316,6 +317,12 @@ fn pipeline_evaluates_other_bodies_trains_variants_and_fine_tunes() {
     assert!(!expert.contains("centipede_reach_3"), "experts evaluated on a body they were not trained on: {expert}");
     let report = std::fs::read_to_string(run1.join("report.md")).unwrap();
     assert!(report.contains("evaluated on 2 environments") && report.contains("| centipede_reach_3 |"), "{report}");
+    // The paper's column, beside ours.
+    assert!(report.contains("tab:test") && report.contains("| paper |"), "{report}");
+    let evaluation = &report[report.find("## Evaluation").unwrap()..];
+    let row = |name: &str| evaluation.lines().find(|l| l.starts_with(&format!("| {name} |"))).unwrap_or_default().to_string();
+    assert!(row("transformer-v2").contains("| 0.4066 |") && row("random").contains("| 1.1419 ± 0.41 |"), "{report}");
+    assert!(row("mlp").contains("| – |"), "{report}");
 
     // Fine-tuning: the first run's experts kept, its transformer's checkpoint per seed as the start.
     let ck = run1.join("bc/transformer-v2-s{seed}/checkpoint.mxtckpt");
@@ -325,6 +332,7 @@ fn pipeline_evaluates_other_bodies_trains_variants_and_fine_tunes() {
         .replace("[bc.sizes.mlp]\nhidden = 32\n", "")
         .replace("[bc.sizes.transformer-v2]\nd_model = 16\nffn = 32\nlayers = 1\nheads = 2\n", "");
     let second = second[..second.find("\n[bc.variants.v2-nope]").unwrap()].to_string()
+        + "\n[paper]\ntable = \"tab:test\"\n\n[paper.values]\nrandom = 1.1419\n"
         + &format!("\n[bc.variants.v2-ft]\nmodel = \"transformer-v2\"\ninit = {:?}\n", ck.to_str().unwrap());
     let file2 = root.join("second.toml");
     std::fs::write(&file2, &second).unwrap();
