@@ -319,6 +319,7 @@ fn pipeline_evaluates_other_bodies_trains_variants_and_fine_tunes() {
     assert!(report.contains("evaluated on 2 environments") && report.contains("| centipede_reach_3 |"), "{report}");
     // The paper's column, beside ours.
     assert!(report.contains("tab:test") && report.contains("| paper |"), "{report}");
+    assert!(report.contains("this run: 20 BC steps of batch 16, 1 seed(s), smaller than the paper's"), "{report}");
     let evaluation = &report[report.find("## Evaluation").unwrap()..];
     let row = |name: &str| evaluation.lines().find(|l| l.starts_with(&format!("| {name} |"))).unwrap_or_default().to_string();
     assert!(row("transformer-v2").contains("| 0.4066 |") && row("random").contains("| 1.1419 ± 0.41 |"), "{report}");

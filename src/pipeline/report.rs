@@ -230,9 +230,13 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
         Some(paper) => {
             let _ = writeln!(
                 md,
-                "The paper's column is copied from Furuta et al. (ICLR 2023), {}: its budget (100k BC steps, 4 seeds, \
-                 its experts and simulator) may differ from this run's.\n",
-                paper.table
+                "The paper's column is copied from Furuta et al. (ICLR 2023), {}. Its budget: 100k BC steps of batch 256, \
+                 4 seeds, its own experts and simulator (Brax); this run: {} BC steps of batch {}, {} seed(s){}.\n",
+                paper.table,
+                p.bc.steps,
+                p.bc.batch,
+                p.bc.seeds.len(),
+                if p.bc.steps < 100_000 || p.bc.batch < 256 || p.bc.seeds.len() < 4 { ", smaller than the paper's" } else { "" }
             );
             let _ = writeln!(md, "| policy | norm. final distance (mean ± std over seeds) | paper | success rate | runs |");
             let _ = writeln!(md, "|---|---:|---:|---:|---:|");
