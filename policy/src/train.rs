@@ -119,17 +119,20 @@ impl<B: AutodiffBackend> Trainer<B> {
     /// A fresh model and optimizer.
     pub fn new(config: ModelConfig, options: TrainOptions, device: &B::Device) -> Result<Self> {
         let model = config.init::<B>(options.seed, device)?;
-        let rng = Rng::derived(options.seed, "batches");
-        Ok(Trainer { model, config, adam: Adam::new(options.adam), options, step: 0, rng, device: device.clone() })
+        Ok(Self::starting_from(model, config, options, device))
     }
 
     /// Fine-tuning: the weights (and model config) of `ck`, with a fresh
     /// optimizer, step 0 and the batch stream of `options.seed`.
     pub fn fine_tune(ck: &Checkpoint, options: TrainOptions, device: &B::Device, file: &str) -> Result<Self> {
         let model = ck.model::<B>(device, file)?;
+        Ok(Self::starting_from(model, ck.header.model.clone(), options, device))
+    }
+
+    /// Step 0 of a run from `model`: a fresh optimizer and the batch stream of `options.seed`.
+    fn starting_from(model: Policy<B>, config: ModelConfig, options: TrainOptions, device: &B::Device) -> Self {
         let rng = Rng::derived(options.seed, "batches");
-        let config = ck.header.model.clone();
-        Ok(Trainer { model, config, adam: Adam::new(options.adam), options, step: 0, rng, device: device.clone() })
+        Trainer { model, config, adam: Adam::new(options.adam), options, step: 0, rng, device: device.clone() }
     }
 
     /// The trainer saved in `ck` (model, Adam moments, step and batch RNG).
@@ -504,8 +507,9 @@ pub fn run<B: AutodiffBackend>(
 }
 
 /// The checkpoint a fine-tuning run starts from, checked against the spec:
-/// the same model preset, observation config and history; size overrides
-/// other than `max_rows` cannot change a trained model.
+/// the same model preset, observation config and history, and no size
+/// override that would change the trained model (a `max_rows` or
+/// `position_embedding` equal to the checkpoint's is accepted).
 fn init_checkpoint(spec: &RunSpec, init: &str) -> Result<Checkpoint> {
     let ck = Checkpoint::load(Path::new(init))?;
     let c = &ck.header.model;

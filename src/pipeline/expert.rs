@@ -19,6 +19,7 @@ use mxt_policy::ppo::{Activation, Expert, PpoConfig, RunFiles, RunOptions, RunSu
 use mxt_policy::{Cpu, CpuTrain};
 
 use super::preset::ExpertStage;
+use super::ExpertRecord;
 
 /// The observation config experts read (flat, history 1): `mxt train-expert`'s.
 pub const EXPERT_OBS: &str = PPO_OBS_CONFIG;
@@ -145,24 +146,14 @@ pub fn load(experts: &Path, env: &str) -> anyhow::Result<Expert<Cpu>> {
     Ok(load_expert::<CpuTrain>(&path, &Default::default())?)
 }
 
-/// What a kept expert's `summary.json` says of its training.
-pub struct KeptExpert {
-    pub env_steps: u64,
-    pub updates: u64,
-    /// Wall seconds of the run that trained it.
-    pub wall_s: f64,
-    pub rollout_steps_per_s: f64,
-    pub sgd_s: f64,
-    /// Rollout and update seconds of every update (its learning.csv; the wall time without one).
-    pub train_s: f64,
-}
-
 /// Takes the kept expert of `env` from `kept` (`KEPT/ENV/`, as
 /// `mxt train-expert` or docs/experts/ leave it) into the run's expert
 /// directory `dir`: its policy file (checked to be the expert of `env`) and,
 /// when present, its `summary.json` and learning curve (`learning.csv`,
 /// `learning.png`). Every file is copied atomically; nothing is trained.
-pub fn adopt_kept(kept: &Path, env: &str, dir: &Path) -> anyhow::Result<KeptExpert> {
+/// The record has the training figures of the kept run.
+pub fn adopt_kept(kept_dir: &str, env: &str, dir: &Path) -> anyhow::Result<ExpertRecord> {
+    let kept = Path::new(kept_dir);
     let from = kept.join(env);
     let src = RunFiles::in_dir(&from);
     let policy = expert_file(kept, env);
@@ -198,20 +189,20 @@ pub fn adopt_kept(kept: &Path, env: &str, dir: &Path) -> anyhow::Result<KeptExpe
     // The policy file goes last: its presence is what later stages load.
     let target = if policy == src.checkpoint { &dst.checkpoint } else { &dst.policy };
     copy(&policy, target)?;
-    let (rollout_s, sgd_s) = mxt_policy::ppo::trainer::training_seconds(&rows);
     // Without a summary (some kept runs were continued by hand), the learning curve tells the steps.
     let last = rows.last();
-    Ok(KeptExpert {
+    Ok(ExpertRecord {
+        env: env.to_string(),
         env_steps: summary.as_ref().map_or(last.map_or(0, |r| r.env_steps), |s| s.env_steps),
         updates: summary.as_ref().map_or(last.map_or(0, |r| r.update), |s| s.updates),
         wall_s: summary.as_ref().map_or(f64::NAN, |s| s.wall_s),
-        rollout_steps_per_s: summary.as_ref().map_or_else(
-            || if rollout_s > 0.0 { last.map_or(0, |r| r.env_steps) as f64 / rollout_s } else { f64::NAN },
-            |s| s.rollout_steps_per_s,
-        ),
-        sgd_s: summary.as_ref().map_or(sgd_s, |s| s.sgd_s),
-        train_s: if rollout_s + sgd_s > 0.0 { rollout_s + sgd_s } else { summary.as_ref().map_or(f64::NAN, |s| s.wall_s) },
-    })
+        env_steps_per_s: 0.0,
+        sgd_s: 0.0,
+        resumed: false,
+        train_s: 0.0,
+        kept: Some(kept_dir.to_string()),
+    }
+    .timed(&rows, summary.as_ref().map_or(f64::NAN, |s| s.rollout_steps_per_s)))
 }
 
 /// Deterministic actions of the experts (by environment name) for `view`.

@@ -110,6 +110,17 @@ pub struct ExpertRecord {
     pub kept: Option<String>,
 }
 
+impl ExpertRecord {
+    /// Fills the rollout speed, update seconds and training seconds from the
+    /// learning curve `rows` (every update, across resumes); `rate` is the
+    /// speed where the curve has no rollout times.
+    fn timed(self, rows: &[mxt_policy::ppo::trainer::MetricRow], rate: f64) -> ExpertRecord {
+        let (rollout_s, sgd_s) = mxt_policy::ppo::trainer::training_seconds(rows);
+        let env_steps_per_s = if rollout_s > 0.0 { self.env_steps as f64 / rollout_s } else { rate };
+        ExpertRecord { env_steps_per_s, sgd_s, train_s: rollout_s + sgd_s, ..self }
+    }
+}
+
 /// An evaluated policy on the preset's environments.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PolicyEval {
@@ -277,18 +288,7 @@ impl Run<'_> {
             }
             let dir = self.dir.experts().join(name);
             if let Some(kept) = &p.expert.kept {
-                let k = expert::adopt_kept(Path::new(kept), name, &dir)?;
-                let r = ExpertRecord {
-                    env: name.clone(),
-                    env_steps: k.env_steps,
-                    updates: k.updates,
-                    wall_s: k.wall_s,
-                    env_steps_per_s: k.rollout_steps_per_s,
-                    sgd_s: k.sgd_s,
-                    resumed: false,
-                    train_s: k.train_s,
-                    kept: Some(kept.clone()),
-                };
+                let r = expert::adopt_kept(kept, name, &dir)?;
                 write_json(&marker, &r)?;
                 records.push(r);
                 continue;
@@ -298,19 +298,18 @@ impl Run<'_> {
             let s = expert::train(scene, &p.expert, p.seed, p.episode_length, &dir, self.opts.progress)
                 .with_context(|| format!("training the expert of '{name}'"))?;
             let metrics = mxt_policy::ppo::RunFiles::in_dir(&dir).metrics;
-            let (rollout_s, sgd_s) =
-                mxt_policy::ppo::trainer::training_seconds(&mxt_policy::ppo::trainer::read_metrics(&metrics, s.updates)?);
             let r = ExpertRecord {
                 env: name.clone(),
                 env_steps: s.env_steps,
                 updates: s.updates,
                 wall_s: t0.elapsed().as_secs_f64(),
-                env_steps_per_s: if rollout_s > 0.0 { s.env_steps as f64 / rollout_s } else { s.rollout_steps_per_s },
-                sgd_s,
+                env_steps_per_s: 0.0,
+                sgd_s: 0.0,
                 resumed,
-                train_s: rollout_s + sgd_s,
+                train_s: 0.0,
                 kept: None,
-            };
+            }
+            .timed(&mxt_policy::ppo::trainer::read_metrics(&metrics, s.updates)?, s.rollout_steps_per_s);
             write_json(&marker, &r)?;
             records.push(r);
         }

@@ -204,8 +204,7 @@ pub struct Variant {
 /// What one entry of `bc.models` trains.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModelRun {
-    /// The name in `bc.models` (a preset or a variant): run directories and reports use it.
-    pub name: String,
+    /// The model preset.
     pub model: String,
     pub obs: ObsSpec,
     /// `Some` when the variant changes the preset's observation config.
@@ -247,6 +246,19 @@ fn held_out() -> usize {
 }
 fn baselines() -> Vec<String> {
     vec!["random".to_string(), "zero".to_string()]
+}
+
+/// A division's environments, or the listed ones checked against the catalogue (`what` names the list in errors).
+fn catalogue_names(catalogue: &Catalogue, division: &Option<String>, envs: &[String], what: &str) -> anyhow::Result<Vec<String>> {
+    match division {
+        Some(d) => Ok(catalogue.division(d)?.into_iter().map(String::from).collect()),
+        None => {
+            for n in envs {
+                catalogue.entry(n).with_context(|| format!("{what}: '{n}'"))?;
+            }
+            Ok(envs.to_vec())
+        }
+    }
 }
 
 /// One observation config to record: its name and history.
@@ -376,29 +388,15 @@ impl Preset {
 
     /// The environment names, checked against the catalogue.
     pub fn env_names(&self, catalogue: &Catalogue) -> anyhow::Result<Vec<String>> {
-        match &self.division {
-            Some(d) => Ok(catalogue.division(d)?.into_iter().map(String::from).collect()),
-            None => {
-                for n in &self.envs {
-                    catalogue.entry(n)?;
-                }
-                Ok(self.envs.clone())
-            }
-        }
+        catalogue_names(catalogue, &self.division, &self.envs, "envs")
     }
 
     /// The evaluation environments: `eval.division` or `eval.envs`, else the training environments.
     pub fn eval_names(&self, catalogue: &Catalogue) -> anyhow::Result<Vec<String>> {
-        match &self.eval.division {
-            Some(d) => Ok(catalogue.division(d)?.into_iter().map(String::from).collect()),
-            None if !self.eval.envs.is_empty() => {
-                for n in &self.eval.envs {
-                    catalogue.entry(n).with_context(|| format!("eval.envs: '{n}'"))?;
-                }
-                Ok(self.eval.envs.clone())
-            }
-            None => self.env_names(catalogue),
+        if self.eval.division.is_none() && self.eval.envs.is_empty() {
+            return self.env_names(catalogue);
         }
+        catalogue_names(catalogue, &self.eval.division, &self.eval.envs, "eval.envs")
     }
 
     /// What the entry `name` of `bc.models` trains: a model preset as it is,
@@ -407,7 +405,6 @@ impl Preset {
         let sizes = self.bc.sizes.get(name).cloned().unwrap_or_default();
         let Some(v) = self.bc.variants.get(name) else {
             return Ok(ModelRun {
-                name: name.to_string(),
                 model: name.to_string(),
                 obs: ObsSpec::of_model(name)?,
                 obs_config: None,
@@ -440,7 +437,6 @@ impl Preset {
             bail!("bc.variants.{name}: transitions {transitions} must be between 1 and collect.transitions ({})", self.collect.transitions);
         }
         Ok(ModelRun {
-            name: name.to_string(),
             model: v.model.clone(),
             obs_config: (obs != base).then(|| obs.config.clone()),
             obs,

@@ -84,23 +84,15 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
     if !p.description.is_empty() {
         let _ = writeln!(md, "{}\n", p.description);
     }
-    let envs_what = match &p.division {
-        Some(d) => format!("division `{d}` ({} environments)", r.names.len()),
-        None => format!("{} environments: {}", r.names.len(), r.names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")),
+    let describe = |division: &Option<String>, names: &[String]| match division {
+        Some(d) => format!("division `{d}` ({} environments)", names.len()),
+        None => format!("{} environments: {}", names.len(), names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")),
     };
-    let envs_what = if r.eval_names == r.names {
-        envs_what
-    } else {
-        let eval_what = match &p.eval.division {
-            Some(d) => format!("division `{d}` ({} environments)", r.eval_names.len()),
-            None => format!(
-                "{} environments: {}",
-                r.eval_names.len(),
-                r.eval_names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
-            ),
-        };
-        format!("training on {envs_what}; distilled policies and baselines evaluated on {eval_what}")
-    };
+    let mut envs_what = describe(&p.division, r.names);
+    if r.eval_names != r.names {
+        envs_what =
+            format!("training on {envs_what}; distilled policies and baselines evaluated on {}", describe(&p.eval.division, r.eval_names));
+    }
     let _ = writeln!(
         md,
         "Environments: {envs_what}. Seed {}. Episode length: {}. Metric: the paper's normalized final distance \
@@ -222,41 +214,32 @@ pub fn write(dir: &Layout, r: &Inputs<'_>) -> anyhow::Result<()> {
         p.eval.episodes,
         super::eval_seed(p.seed)
     );
-    match &p.paper {
-        None => {
-            let _ = writeln!(md, "| policy | norm. final distance (mean ± std over seeds) | success rate | runs |");
-            let _ = writeln!(md, "|---|---:|---:|---:|");
-        }
-        Some(paper) => {
-            let _ = writeln!(
-                md,
-                "The paper's column is copied from Furuta et al. (ICLR 2023), {}. Its budget: 100k BC steps of batch 256, \
+    let (paper_head, paper_rule) = if p.paper.is_some() { (" paper |", "---:|") } else { ("", "") };
+    if let Some(paper) = &p.paper {
+        let _ = writeln!(
+            md,
+            "The paper's column is copied from Furuta et al. (ICLR 2023), {}. Its budget: 100k BC steps of batch 256, \
                  4 seeds, its own experts and simulator (Brax); this run: {} BC steps of batch {}, {} seed(s){}.\n",
-                paper.table,
-                p.bc.steps,
-                p.bc.batch,
-                p.bc.seeds.len(),
-                if p.bc.steps < 100_000 || p.bc.batch < 256 || p.bc.seeds.len() < 4 { ", smaller than the paper's" } else { "" }
-            );
-            let _ = writeln!(md, "| policy | norm. final distance (mean ± std over seeds) | paper | success rate | runs |");
-            let _ = writeln!(md, "|---|---:|---:|---:|---:|");
-        }
+            paper.table,
+            p.bc.steps,
+            p.bc.batch,
+            p.bc.seeds.len(),
+            if p.bc.steps < 100_000 || p.bc.batch < 256 || p.bc.seeds.len() < 4 { ", smaller than the paper's" } else { "" }
+        );
     }
+    let _ = writeln!(md, "| policy | norm. final distance (mean ± std over seeds) |{paper_head} success rate | runs |");
+    let _ = writeln!(md, "|---|---:|{paper_rule}---:|---:|");
     for (name, d, sd, sr, n) in groups(p, r.expert_eval, r.evals) {
         let dist = if n > 1 { format!("{} ± {}", f(d, 4), f(sd, 4)) } else { f(d, 4) };
-        match &p.paper {
-            None => {
-                let _ = writeln!(md, "| {name} | {dist} | {} | {n} |", f(sr, 3));
-            }
-            Some(paper) => {
-                let theirs = match (paper.values.get(&name), paper.std.get(&name)) {
-                    (Some(v), Some(s)) => format!("{} ± {}", f(*v, 4), f(*s, 2)),
-                    (Some(v), None) => f(*v, 4),
-                    _ => "–".to_string(),
-                };
-                let _ = writeln!(md, "| {name} | {dist} | {theirs} | {} | {n} |", f(sr, 3));
-            }
-        }
+        let theirs = match &p.paper {
+            None => String::new(),
+            Some(paper) => match (paper.values.get(&name), paper.std.get(&name)) {
+                (Some(v), Some(s)) => format!(" {} ± {} |", f(*v, 4), f(*s, 2)),
+                (Some(v), None) => format!(" {} |", f(*v, 4)),
+                _ => " – |".to_string(),
+            },
+        };
+        let _ = writeln!(md, "| {name} | {dist} |{theirs} {} | {n} |", f(sr, 3));
     }
     let _ = writeln!(md, "\nPer environment (normalized final distance):\n");
     let cols: Vec<&PolicyEval> = std::iter::once(r.expert_eval).chain(r.evals.iter()).collect();
