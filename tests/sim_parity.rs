@@ -61,8 +61,13 @@ fn check_model(o: &mut Oracle, xml: &str, what: &str, states: usize, seed: u64, 
 
 /// Compares `scene` (in mxt) with `xml` (in MuJoCo) on `states` random states.
 fn check_scene(o: &mut Oracle, scene: &Scene, xml: &str, what: &str, states: usize, seed: u64, worst: &mut Worst) {
-    let model = Model::from_scene(scene).unwrap_or_else(|e| panic!("{what}: Model::from_scene: {e}"));
     let handle = o.load_xml(xml);
+    check_loaded(o, scene, handle, what, states, seed, worst);
+}
+
+/// As [`check_scene`] with the model already loaded in MuJoCo (`handle`, freed here).
+fn check_loaded(o: &mut Oracle, scene: &Scene, handle: common::Model, what: &str, states: usize, seed: u64, worst: &mut Worst) {
+    let model = Model::from_scene(scene).unwrap_or_else(|e| panic!("{what}: Model::from_scene: {e}"));
     assert_eq!((model.nq, model.nv, model.nu, model.nbody), (handle.nq, handle.nv, handle.nu, handle.nbody), "{what}: sizes");
     let mut d = Data::new(&model);
     let mut rng = Rng::new(seed);
@@ -429,4 +434,69 @@ fn catalogue_trajectories_match_mujoco() {
         println!("{name}: qpos {ep:.2e} qvel {ev:.2e}");
         assert!(ep.max(ev) <= TRAJ_TOL, "{name}: trajectory error qpos {ep:.3e} qvel {ev:.3e}");
     }
+}
+
+/// The models of Gymnasium's MuJoCo environments and of dm_control's suite
+/// that mxt simulates, as files in the installed packages.
+fn package_models() -> Vec<(String, PathBuf)> {
+    let gym = common::package_dir("gymnasium").join("envs/mujoco/assets");
+    let suite = common::package_dir("dm_control").join("suite");
+    let mut out = Vec::new();
+    for f in [
+        "ant",
+        "half_cheetah",
+        "hopper",
+        "humanoid",
+        "humanoidstandup",
+        "inverted_double_pendulum",
+        "inverted_pendulum",
+        "point",
+        "pusher",
+        "reacher",
+        "walker2d",
+        "walker2d_v5",
+    ] {
+        out.push((format!("gymnasium/{f}"), gym.join(format!("{f}.xml"))));
+    }
+    for f in [
+        "acrobot",
+        "cartpole",
+        "cheetah",
+        "finger",
+        "hopper",
+        "humanoid",
+        "humanoid_CMU",
+        "lqr",
+        "pendulum",
+        "point_mass",
+        "reacher",
+        "walker",
+    ] {
+        out.push((format!("dm_control/{f}"), suite.join(format!("{f}.xml"))));
+    }
+    out
+}
+
+/// Package models stage by stage (contacts off: some of them hold pairs
+/// that need MuJoCo's general convex collider), read from their files (so
+/// `<include>`s resolve) and again from mxt's re-emitted MJCF, which MuJoCo
+/// must compile to the same physics.
+#[test]
+fn package_models_match_mujoco_stage_by_stage() {
+    let mut o = Oracle::start();
+    let mut worst = Worst::default();
+    let mut tendons = 0;
+    let off = ["contact", "limit", "frictionloss"];
+    for (k, (name, path)) in package_models().into_iter().enumerate() {
+        let mut scene = mxt_compiler::mjcf::read_mjcf_file(&path).unwrap_or_else(|e| panic!("{name}: mxt cannot read it: {e}"));
+        tendons += scene.tendons.len();
+        let f = &mut scene.option.flags;
+        (f.contact, f.limit, f.frictionloss) = (false, false, false);
+        let handle = o.load_path(&path);
+        o.set_flags(handle, &off, &[]);
+        check_loaded(&mut o, &scene, handle, &name, 2, k as u64, &mut worst);
+        check_scene(&mut o, &scene, &write_mjcf(&scene), &format!("{name} (re-emitted)"), 1, k as u64, &mut worst);
+    }
+    assert!(tendons >= 4, "the package models' tendons were not read ({tendons})");
+    worst.check("package models", STAGE_TOL);
 }

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::compiled::{self, Compiled};
 use crate::error::{Error, Result};
-use crate::scene::{GeomType, JointType, Quat, Scene, Vec3};
+use crate::scene::{GeomType, JointType, Quat, Scene, TrnType, Vec3};
 use crate::task::Metric;
 use mxt_math as math;
 
@@ -521,15 +521,26 @@ impl<'a> Builder<'a> {
             }
         }
 
-        // Actuators by joint name.
+        // Actuators by the joint whose row carries their action: a joint
+        // transmission's joint, a tendon's first joint.
         let mut actuator_of_joint: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut row_joint: Vec<&str> = Vec::with_capacity(scene.actuators.len());
         for (a, act) in scene.actuators.iter().enumerate() {
-            if let Some(prev) = actuator_of_joint.insert(act.joint.as_str(), a) {
+            let joint = match act.trntype {
+                TrnType::Joint => act.joint.as_str(),
+                TrnType::Tendon => {
+                    scene.tendons.iter().find(|t| t.name == act.joint).and_then(|t| t.joints.first()).map(|j| j.joint.as_str()).ok_or_else(
+                        || Error::invalid(format!("{}: actuator '{}'", self.ctx(), act.name), format!("unknown tendon '{}'", act.joint)),
+                    )?
+                }
+            };
+            row_joint.push(joint);
+            if let Some(prev) = actuator_of_joint.insert(joint, a) {
                 return Err(Error::invalid(
                     format!("{}: actuator '{}'", self.ctx(), act.name),
                     format!(
                         "joint '{}' is already driven by actuator '{}'; an MTG row carries one action",
-                        act.joint, scene.actuators[prev].name
+                        joint, scene.actuators[prev].name
                     ),
                 ));
             }
@@ -643,7 +654,7 @@ impl<'a> Builder<'a> {
                 if let Some(a) = action {
                     let act = &scene.actuators[a];
                     fixed.gear = act.gear[0] * GEAR_SCALE;
-                    node.actuators.push(NodeActuator { name: act.name.clone(), joint: act.joint.clone(), action: a, gear: act.gear[0] });
+                    node.actuators.push(NodeActuator { name: act.name.clone(), joint: j.name.clone(), action: a, gear: act.gear[0] });
                 }
                 let row = Row {
                     node: n,
@@ -672,7 +683,7 @@ impl<'a> Builder<'a> {
             let act = &scene.actuators[a];
             return Err(Error::invalid(
                 format!("{}: actuator '{}'", self.ctx(), act.name),
-                format!("joint '{}' is not a hinge or slide joint of a graph node", act.joint),
+                format!("joint '{}' is not a hinge or slide joint of a graph node", row_joint[a]),
             ));
         }
         let action_mask = rows.iter().map(|r| u8::from(r.action.is_some())).collect();

@@ -159,11 +159,12 @@ fn xml_escape(s: &str) -> String {
 }
 
 /// Largest force the actuators on `joint` can apply: |gear| x the control
-/// bound (1 without `ctrllimited`), capped by the force bound.
+/// bound (1 without `ctrllimited`), capped by the force bound. Tendon
+/// actuators have no one joint and URDF no tendons: they are left out.
 fn effort(actuators: &[Actuator], joint: &str) -> f64 {
     actuators
         .iter()
-        .filter(|a| a.joint == joint)
+        .filter(|a| a.trntype == crate::scene::TrnType::Joint && a.joint == joint)
         .map(|a| {
             let mut e = a.gear[0].abs();
             if a.ctrllimited {

@@ -10,7 +10,7 @@ use mxt_compiler::mjcf::{read_mjcf_file, read_mjcf_str};
 use mxt_compiler::Error;
 
 /// Every corpus file with words its error message must contain.
-const EXPECTED: [(&str, &[&str]); 31] = [
+const EXPECTED: [(&str, &[&str]); 37] = [
     ("bad_xml.xml", &["malformed XML", ":3:"]),
     ("empty.xml", &["malformed XML"]),
     ("bad_root.xml", &["<robot>", "root element must be <mujoco>"]),
@@ -22,7 +22,13 @@ const EXPECTED: [(&str, &[&str]); 31] = [
     ("wrong_count.xml", &["<body>", "'pos'", "expected 3 numbers"]),
     ("missing_joint.xml", &[":9:", "<motor>", "'joint'", "unknown joint 'knee'"]),
     ("no_transmission.xml", &["<motor>", "missing transmission"]),
-    ("tendon.xml", &["<spatial>", "<tendon> elements are not supported"]),
+    ("tendon.xml", &["<spatial>", "spatial tendons are not supported"]),
+    ("tendon_unknown_joint.xml", &[":12:", "<joint>", "'joint'", "unknown joint 'knee'"]),
+    ("tendon_ball_joint.xml", &[":11:", "<joint>", "'joint'", "hinge and slide"]),
+    ("tendon_no_coef.xml", &["<joint>", "'coef'", "missing required attribute"]),
+    ("tendon_springlength.xml", &["<fixed>", "'springlength'", "above the second"]),
+    ("tendon_actuator_unknown.xml", &["<motor>", "'tendon'", "unknown tendon 'cable'"]),
+    ("tendon_polynomial.xml", &["<fixed>", "'stiffness'", "polynomial"]),
     ("equality.xml", &["<weld>", "not supported"]),
     ("mesh_geom.xml", &["<geom>", "'type'", "mesh"]),
     ("unknown_class.xml", &[":7:", "<joint>", "'class'", "unknown default class 'arm'"]),

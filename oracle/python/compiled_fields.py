@@ -22,7 +22,10 @@ FIELDS = [
     "actuator_forcelimited", "actuator_actrange", "actuator_actlimited", "actuator_dyntype", "actuator_gaintype",
     "actuator_biastype", "actuator_dynprm", "actuator_gainprm", "actuator_biasprm",
     "pair_geom1", "pair_geom2", "pair_dim", "pair_friction", "pair_solref", "pair_solreffriction", "pair_solimp",
-    "pair_margin", "pair_gap", "exclude_signature",
+    "pair_margin", "pair_gap", "exclude_signature", "actuator_trntype",
+    "tendon_adr", "tendon_num", "wrap_type", "wrap_objid", "wrap_prm", "tendon_limited", "tendon_range", "tendon_margin",
+    "tendon_stiffness", "tendon_damping", "tendon_frictionloss", "tendon_lengthspring", "tendon_length0",
+    "tendon_solref_lim", "tendon_solimp_lim", "tendon_solref_fri", "tendon_solimp_fri", "tendon_invweight0",
 ]
 
 OPTION_FIELDS = ["timestep", "gravity", "wind", "magnetic", "density", "viscosity", "impratio", "tolerance",

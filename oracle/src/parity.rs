@@ -225,6 +225,23 @@ pub fn compare_model(m: &Model, r: &mut dyn Reference) -> Result<Vec<Row>, Strin
         ("actuator_forcerange", m.actuator_forcerange.clone()),
         ("qpos0", m.qpos0.clone()),
         ("qpos_spring", m.qpos_spring.clone()),
+        ("tendon_adr", ints(&m.tendon_adr)),
+        ("tendon_num", ints(&m.tendon_num)),
+        ("wrap_objid", ints(&m.wrap_objid)),
+        ("wrap_prm", m.wrap_prm.clone()),
+        ("tendon_limited", bools(&m.tendon_limited)),
+        ("tendon_range", m.tendon_range.clone()),
+        ("tendon_margin", m.tendon_margin.clone()),
+        ("tendon_stiffness", m.tendon_stiffness.clone()),
+        ("tendon_damping", m.tendon_damping.clone()),
+        ("tendon_frictionloss", m.tendon_frictionloss.clone()),
+        ("tendon_lengthspring", m.tendon_lengthspring.clone()),
+        ("tendon_length0", m.tendon_length0.clone()),
+        ("tendon_invweight0", m.tendon_invweight0.clone()),
+        ("tendon_solref_lim", m.tendon_solref_lim.clone()),
+        ("tendon_solimp_lim", m.tendon_solimp_lim.clone()),
+        ("tendon_solref_fri", m.tendon_solref_fri.clone()),
+        ("tendon_solimp_fri", m.tendon_solimp_fri.clone()),
     ];
     let mut names: Vec<&str> = ours.iter().map(|(n, _)| *n).filter(|n| *n != "body_inertia_tensor").collect();
     names.push("body_iquat");
@@ -367,6 +384,9 @@ const REF_FIELDS: &[&str] = &[
     "subtree_com",
     "cinert",
     "cdof",
+    "ten_length",
+    "ten_J",
+    "ten_velocity",
     "actuator_length",
     "moment_rownnz",
     "moment_rowadr",
@@ -432,6 +452,12 @@ pub fn compare_stages(m: &Model, d: &mut Data, r: &mut dyn Reference, state: &St
         set(d, name, get(name)?)?;
     }
 
+    mxt_sim::tendon(m, d);
+    cmp!("tendon", ["ten_length", "ten_J"]);
+    for name in ["ten_length", "ten_J"] {
+        set(d, name, get(name)?)?;
+    }
+
     mxt_sim::crb(m, d);
     rows.push(Row { stage: "crb", field: "qM", max_rel_err: rel_err(&d.full_m(m), &full_m) });
     d.set_full_m(m, &full_m);
@@ -446,6 +472,9 @@ pub fn compare_stages(m: &Model, d: &mut Data, r: &mut dyn Reference, state: &St
     cmp!("transmission", ["actuator_length"]);
     rows.push(Row { stage: "transmission", field: "actuator_moment", max_rel_err: rel_err(&d.moment_dense(m), &ref_moment_dense(m, &f)?) });
 
+    mxt_sim::tendon_velocity(m, d);
+    cmp!("fwd_velocity", ["ten_velocity"]);
+    set(d, "ten_velocity", get("ten_velocity")?)?;
     mxt_sim::forces::actuator_velocity(m, d);
     cmp!("fwd_velocity", ["actuator_velocity"]);
     mxt_sim::com_vel(m, d);
@@ -492,6 +521,8 @@ pub fn compare_stages(m: &Model, d: &mut Data, r: &mut dyn Reference, state: &St
             "subtree_com",
             "cinert",
             "cdof",
+            "ten_length",
+            "ten_velocity",
             "cvel",
             "cdof_dot",
             "qfrc_bias",

@@ -4,7 +4,12 @@
 //! orientation form, geoms of every primitive type (sizes, densities, masses,
 //! `fromto`), explicit inertials, armature, damping, stiffness, springref and
 //! ref, actuators of each kind (`motor`, `position`, `general` with affine
-//! gain and bias), random gravity, timestep and integrator.
+//! gain and bias), random gravity, timestep and integrator, and fixed
+//! tendons over the hinges and slides (coefficients, stiffness with either
+//! spring-length form, damping, friction loss, limits with margins and
+//! solver parameters) with tendon actuators. The tendons draw from their
+//! own random stream, so adding them left the rest of each seed's model
+//! as it was.
 //!
 //! The output is MJCF text, so the same model goes through mxt's MJCF reader
 //! and through MuJoCo's. Same seed and options, same bytes.
@@ -46,6 +51,9 @@ pub fn random_mjcf(seed: u64) -> String {
 pub fn random_mjcf_with(seed: u64, opts: &GenOptions) -> String {
     Gen { rng: Rng::new(seed), opts: opts.clone(), nbodies: 0, njoints: 0, ngeoms: 0, actuated: Vec::new(), degrees: false }.model(seed)
 }
+
+/// Seeds the tendons' random stream (xor with the model's seed).
+const TENDON_STREAM: u64 = 0x7e4d_0f1e_d5a1_2b33;
 
 struct Gen {
     rng: Rng,
@@ -118,7 +126,11 @@ impl Gen {
             self.body(&mut out, 1, 2);
         }
         let _ = writeln!(out, "  </worldbody>");
-        let acts = self.actuators();
+        let (tendons, tendon_acts) = self.tendons(&mut Rng::new(seed ^ TENDON_STREAM), !self.opts.disable_constraints);
+        if !tendons.is_empty() {
+            let _ = writeln!(out, "  <tendon>\n{tendons}  </tendon>");
+        }
+        let acts = self.actuators() + &tendon_acts;
         if !acts.is_empty() {
             let _ = writeln!(out, "  <actuator>\n{acts}  </actuator>");
         }
@@ -326,6 +338,94 @@ impl Gen {
             _ => {}
         }
         let _ = writeln!(out, "{pad}<geom{attrs}/>");
+    }
+
+    /// `<tendon>` and the tendons' actuators (in `<actuator>` after the
+    /// joints'), from their own stream `rng`, over the hinges and slides in
+    /// `self.actuated`; `constraints`: limits and friction loss may be on.
+    fn tendons(&self, rng: &mut Rng, constraints: bool) -> (String, String) {
+        let (mut tendons, mut acts) = (String::new(), String::new());
+        let joints = &self.actuated;
+        if joints.is_empty() || rng.chance(0.3) {
+            return (tendons, acts);
+        }
+        let r = |rng: &mut Rng, lo: f64, hi: f64| (rng.range(lo, hi) * 1e4).round() / 1e4;
+        let n = 1 + rng.below(3);
+        for t in 0..n {
+            let mut attrs = String::new();
+            if rng.chance(0.5) {
+                let _ = write!(attrs, " stiffness=\"{}\"", f(r(rng, 0.0, if self.opts.gentle { 2.0 } else { 5.0 })));
+                match rng.below(3) {
+                    0 => {}
+                    1 => {
+                        let _ = write!(attrs, " springlength=\"{}\"", f(r(rng, -0.5, 0.5)));
+                    }
+                    _ => {
+                        let lo = r(rng, -0.5, 0.2);
+                        let _ = write!(attrs, " springlength=\"{} {}\"", f(lo), f(lo + r(rng, 0.0, 0.4)));
+                    }
+                }
+            }
+            if rng.chance(0.5) {
+                let _ = write!(attrs, " damping=\"{}\"", f(r(rng, 0.0, 1.0)));
+            }
+            if constraints && rng.chance(0.4) {
+                let _ = write!(attrs, " frictionloss=\"{}\"", f(r(rng, 0.01, 0.3)));
+                if rng.chance(0.5) {
+                    let _ = write!(attrs, " solreffriction=\"{} {}\"", f(r(rng, 0.01, 0.05)), f(r(rng, 0.5, 1.5)));
+                }
+            }
+            if constraints && rng.chance(0.5) {
+                let lo = r(rng, -0.6, -0.05);
+                let _ = write!(attrs, " limited=\"true\" range=\"{} {}\"", f(lo), f(r(rng, 0.05, 0.6)));
+                if rng.chance(0.4) {
+                    let _ = write!(attrs, " margin=\"{}\"", f(r(rng, 0.0, 0.05)));
+                }
+                if rng.chance(0.5) {
+                    let _ = write!(
+                        attrs,
+                        " solreflimit=\"{} {}\" solimplimit=\"{} {} {}\"",
+                        f(r(rng, 0.01, 0.05)),
+                        f(r(rng, 0.5, 1.5)),
+                        f(r(rng, 0.5, 0.9)),
+                        f(r(rng, 0.9, 0.99)),
+                        f(r(rng, 0.001, 0.02))
+                    );
+                }
+            }
+            let _ = writeln!(tendons, "    <fixed name=\"t{t}\"{attrs}>");
+            // Distinct joints in a random order, each with a random coefficient.
+            let mut pool: Vec<&String> = joints.iter().collect();
+            let k = 1 + rng.below(pool.len().min(4));
+            for _ in 0..k {
+                let j = pool.remove(rng.below(pool.len()));
+                let coef = if rng.chance(0.3) { [1.0, -1.0, 0.5][rng.below(3)] } else { r(rng, -2.0, 2.0) };
+                let _ = writeln!(tendons, "      <joint joint=\"{j}\" coef=\"{}\"/>", f(coef));
+            }
+            let _ = writeln!(tendons, "    </fixed>");
+            if rng.chance(0.6) {
+                let gear = f(r(rng, 0.3, 2.0));
+                let _ = match rng.below(3) {
+                    0 => writeln!(
+                        acts,
+                        "    <motor name=\"ta{t}\" tendon=\"t{t}\" gear=\"{gear}\" ctrllimited=\"true\" ctrlrange=\"-1 1\"/>"
+                    ),
+                    1 => writeln!(
+                        acts,
+                        "    <position name=\"ta{t}\" tendon=\"t{t}\" kp=\"{}\" kv=\"{}\"/>",
+                        f(r(rng, 0.1, 2.0)),
+                        f(r(rng, 0.0, 0.3))
+                    ),
+                    _ => writeln!(
+                        acts,
+                        "    <general name=\"ta{t}\" tendon=\"t{t}\" gear=\"{gear}\" biastype=\"affine\" biasprm=\"0 {} {}\"/>",
+                        f(r(rng, -1.0, 0.0)),
+                        f(r(rng, -0.5, 0.0))
+                    ),
+                };
+            }
+        }
+        (tendons, acts)
     }
 
     fn actuators(&mut self) -> String {
@@ -591,8 +691,12 @@ impl Gen {
             let _ = writeln!(out, "    </body>");
         }
         let _ = writeln!(out, "  </worldbody>");
+        let (tendons, tendon_acts) = self.tendons(&mut Rng::new(seed ^ TENDON_STREAM), true);
+        if !tendons.is_empty() {
+            let _ = writeln!(out, "  <tendon>\n{tendons}  </tendon>");
+        }
         let joints = std::mem::take(&mut self.actuated);
-        if !joints.is_empty() {
+        if !joints.is_empty() || !tendon_acts.is_empty() {
             let _ = writeln!(out, "  <actuator>");
             for (k, j) in joints.iter().enumerate() {
                 let _ = writeln!(
@@ -601,6 +705,7 @@ impl Gen {
                     f(self.r(0.5, 3.0))
                 );
             }
+            out.push_str(&tendon_acts);
             let _ = writeln!(out, "  </actuator>");
         }
         let _ = writeln!(out, "</mujoco>");
@@ -625,5 +730,21 @@ mod tests {
             let doc = roxmltree::Document::parse(&xml).unwrap_or_else(|e| panic!("seed {seed}: {e}\n{xml}"));
             assert!(doc.descendants().any(|n| n.has_tag_name("body")), "seed {seed}");
         }
+    }
+
+    #[test]
+    fn most_models_have_tendons_that_mxt_reads() {
+        let mut with = [0, 0];
+        for seed in 0..100 {
+            for (k, xml) in [random_mjcf(seed), random_contact_mjcf(seed)].iter().enumerate() {
+                if xml.contains("<tendon>") {
+                    with[k] += 1;
+                    let scene = mxt_compiler::mjcf::read_mjcf_str(xml, "random").unwrap_or_else(|e| panic!("seed {seed}: {e}\n{xml}"));
+                    assert!(!scene.tendons.is_empty(), "seed {seed}");
+                    mxt_sim::Model::from_scene(&scene).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+                }
+            }
+        }
+        assert!(with.iter().all(|&n| n >= 50), "models with tendons: {with:?}");
     }
 }

@@ -32,6 +32,9 @@ pub struct Scene {
     /// Bodies in MuJoCo's depth-first order. Index 0 is always the world body;
     /// every other body's `parent` is a smaller index.
     pub bodies: Vec<Body>,
+    /// Tendons in model order (`<tendon>`; fixed tendons only).
+    #[serde(default)]
+    pub tendons: Vec<Tendon>,
     /// Actuators in model order (the action vector order).
     pub actuators: Vec<Actuator>,
     /// `<contact><exclude body1 body2>`: body-name pairs that never collide.
@@ -509,13 +512,27 @@ pub enum BiasType {
     Affine,
 }
 
-/// An actuator with a joint transmission, in MuJoCo's `<general>` form:
-/// `<motor>` and `<position>` are shortcuts the reader expands into these
-/// parameters, exactly as MuJoCo does.
+/// What an actuator's transmission acts on (MuJoCo's `mjtTrn`, the kinds mxt has).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrnType {
+    /// A hinge or slide joint: length = gear * qpos.
+    #[default]
+    Joint,
+    /// A tendon: length = gear * ten_length, moment = gear * ten_J.
+    Tendon,
+}
+
+/// An actuator, in MuJoCo's `<general>` form: `<motor>` and `<position>`
+/// are shortcuts the reader expands into these parameters, exactly as
+/// MuJoCo does.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Actuator {
     pub name: String,
-    /// The joint this actuator drives.
+    /// Whether [`Actuator::joint`] names a joint or a tendon.
+    #[serde(default)]
+    pub trntype: TrnType,
+    /// The joint (or, with `trntype` Tendon, the tendon) this actuator drives.
     pub joint: String,
     pub gear: [f64; 6],
     pub ctrllimited: bool,
@@ -541,6 +558,7 @@ impl Actuator {
         dynprm[0] = 1.0;
         Self {
             name: name.into(),
+            trntype: TrnType::Joint,
             joint: joint.into(),
             gear: [gear, 0.0, 0.0, 0.0, 0.0, 0.0],
             ctrllimited: false,
@@ -555,6 +573,61 @@ impl Actuator {
             dynprm,
             gainprm,
             biasprm: [0.0; 10],
+        }
+    }
+}
+
+/// One term of a fixed tendon: `coef` times the joint's coordinate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TendonJoint {
+    pub joint: String,
+    pub coef: f64,
+}
+
+/// A fixed tendon (`<tendon><fixed>`): its length is a linear combination
+/// of hinge and slide coordinates, `sum coef * qpos`. Field names and
+/// defaults are MuJoCo's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Tendon {
+    /// Empty when unnamed.
+    pub name: String,
+    /// The terms, in declaration order (MuJoCo's wrap objects).
+    pub joints: Vec<TendonJoint>,
+    pub limited: bool,
+    pub range: [f64; 2],
+    pub margin: f64,
+    pub stiffness: f64,
+    pub damping: f64,
+    pub frictionloss: f64,
+    /// `springlength`: the spring is slack between the two lengths; `[-1, -1]`
+    /// (the default) means the tendon's length at qpos0, as MuJoCo computes it.
+    pub springlength: [f64; 2],
+    pub solreflimit: [f64; 2],
+    pub solimplimit: [f64; 5],
+    pub solreffriction: [f64; 2],
+    pub solimpfriction: [f64; 5],
+    /// Visual only.
+    pub group: i32,
+}
+
+impl Tendon {
+    /// A fixed tendon with MuJoCo's defaults and no terms.
+    pub fn new(name: impl Into<String>) -> Self {
+        Self {
+            name: name.into(),
+            joints: Vec::new(),
+            limited: false,
+            range: [0.0, 0.0],
+            margin: 0.0,
+            stiffness: 0.0,
+            damping: 0.0,
+            frictionloss: 0.0,
+            springlength: [-1.0, -1.0],
+            solreflimit: DEFAULT_SOLREF,
+            solimplimit: DEFAULT_SOLIMP,
+            solreffriction: DEFAULT_SOLREF,
+            solimpfriction: DEFAULT_SOLIMP,
+            group: 0,
         }
     }
 }
@@ -591,6 +664,7 @@ impl Scene {
             option: SimOptions::default(),
             size: SizeSettings::default(),
             bodies: vec![Body::world()],
+            tendons: Vec::new(),
             actuators: Vec::new(),
             excludes: Vec::new(),
             pairs: Vec::new(),

@@ -42,9 +42,11 @@ pub fn contact_rows(condim: u32, cone: Cone) -> usize {
 }
 
 /// The rows that do not come from contacts, at most: a friction-loss row
-/// per dof, two limit rows per hinge or slide and one per ball joint.
+/// per dof and per tendon, two limit rows per hinge, slide or tendon and
+/// one per ball joint.
 fn structural_rows(m: &Model) -> usize {
-    let mut n = m.nv;
+    // A tendon: one friction-loss row and two limit rows.
+    let mut n = m.nv + 3 * m.ntendon;
     for j in 0..m.njnt {
         n += match m.jnt_type[j] {
             JointType::Hinge | JointType::Slide => 2,
@@ -56,10 +58,11 @@ fn structural_rows(m: &Model) -> usize {
 }
 
 /// The non-contact rows the model's current fields can produce at most:
-/// one per dof with friction loss, two per limited hinge or slide, one per
-/// limited ball joint (the floor of the capped row capacity).
+/// one per dof or tendon with friction loss, two per limited hinge, slide
+/// or tendon, one per limited ball joint (the floor of the capped row capacity).
 pub fn fixed_rows(m: &Model) -> usize {
-    let friction = m.dof_frictionloss.iter().filter(|&&f| f > 0.0).count();
+    let friction = m.dof_frictionloss.iter().chain(&m.tendon_frictionloss).filter(|&&f| f > 0.0).count();
+    let tendon_limits = 2 * m.tendon_limited.iter().filter(|&&l| l).count();
     let limits: usize = (0..m.njnt)
         .filter(|&j| m.jnt_limited[j])
         .map(|j| match m.jnt_type[j] {
@@ -68,7 +71,7 @@ pub fn fixed_rows(m: &Model) -> usize {
             JointType::Free => 0,
         })
         .sum();
-    friction + limits
+    friction + limits + tendon_limits
 }
 
 /// Most rows one step can produce: a friction-loss row per dof, two limit
@@ -232,8 +235,9 @@ fn fill_row(efc: &mut Efc, r: usize, cols: &[usize], value: impl Fn(usize) -> f6
 }
 
 /// The constraint rows (MuJoCo's `mj_makeConstraint`): friction loss of
-/// dofs, joint limits (hinge and slide: lower then upper; ball: the
-/// rotation angle), then the contacts not in the gap (frictionless for
+/// dofs then of tendons, joint limits (hinge and slide: lower then upper;
+/// ball: the rotation angle) then tendon limits (lower then upper), then
+/// the contacts not in the gap (frictionless for
 /// condim 1, else pyramidal or elliptic from `opt.cone`). Sets each
 /// contact's `efc_address` and `mu`, then runs [`project_rows`]. Respects
 /// the constraint, frictionloss, limit and contact disable flags.
@@ -255,6 +259,15 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
             if f > 0.0 {
                 if let Some(r) = push_row(efc, ConstraintType::FrictionDof, i, 0.0, 0.0, f) {
                     efc.set_row(r, &[i], &[1.0]);
+                    efc.nf += 1;
+                }
+            }
+        }
+        for t in 0..m.ntendon {
+            let f = m.tendon_frictionloss[t];
+            if f > 0.0 {
+                if let Some(r) = push_row(efc, ConstraintType::FrictionTendon, t, 0.0, 0.0, f) {
+                    fill_row(efc, r, m.tendon_cols(t), |p| d.ten_J[m.ten_J_rowadr[t] + p]);
                     efc.nf += 1;
                 }
             }
@@ -294,6 +307,22 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
                     }
                 }
                 JointType::Free => {}
+            }
+        }
+        for t in 0..m.ntendon {
+            if !m.tendon_limited[t] {
+                continue;
+            }
+            let (value, margin) = (d.ten_length[t], m.tendon_margin[t]);
+            let range = [m.tendon_range[2 * t], m.tendon_range[2 * t + 1]];
+            for (k, side) in [-1.0, 1.0].into_iter().enumerate() {
+                let dist = side * (range[k] - value);
+                if dist < margin {
+                    if let Some(r) = push_row(efc, ConstraintType::LimitTendon, t, dist, margin, 0.0) {
+                        fill_row(efc, r, m.tendon_cols(t), |p| -side * d.ten_J[m.ten_J_rowadr[t] + p]);
+                        efc.nl += 1;
+                    }
+                }
             }
         }
     }
@@ -435,6 +464,16 @@ pub fn project_rows(m: &Model, d: &mut Data) {
                 set_row(m, efc, i, solref, solimp, m.dof_invweight0[m.jnt_dofadr[id]], true, None);
                 i += 1;
             }
+            ConstraintType::FrictionTendon => {
+                let (solref, solimp) = (&m.tendon_solref_fri[2 * id..2 * id + 2], &m.tendon_solimp_fri[5 * id..5 * id + 5]);
+                set_row(m, efc, i, solref, solimp, m.tendon_invweight0[id], false, None);
+                i += 1;
+            }
+            ConstraintType::LimitTendon => {
+                let (solref, solimp) = (&m.tendon_solref_lim[2 * id..2 * id + 2], &m.tendon_solimp_lim[5 * id..5 * id + 5]);
+                set_row(m, efc, i, solref, solimp, m.tendon_invweight0[id], true, None);
+                i += 1;
+            }
             ConstraintType::ContactFrictionless | ConstraintType::ContactPyramidal | ConstraintType::ContactElliptic => {
                 let c = &mut contacts[id];
                 let (b1, b2) = (m.geom_bodyid[c.geom[0]], m.geom_bodyid[c.geom[1]]);
@@ -476,7 +515,7 @@ pub fn project_rows(m: &Model, d: &mut Data) {
                 }
                 i += rows;
             }
-            ConstraintType::Equality | ConstraintType::FrictionTendon | ConstraintType::LimitTendon => i += 1,
+            ConstraintType::Equality => i += 1,
         }
     }
     for r in 0..efc.nefc {

@@ -81,6 +81,9 @@ pub struct Data {
     /// L'DL factor of `qM`, same layout: the diagonal holds D, the rest L.
     pub qLD: Vec<f64>,
     pub qLDiagInv: Vec<f64>,
+    /// Tendon lengths and their Jacobians (row-sparse in `Model::ten_J_colind`'s layout, as in MuJoCo 4).
+    pub ten_length: Vec<f64>,
+    pub ten_J: Vec<f64>,
     pub actuator_length: Vec<f64>,
     pub moment_rownnz: Vec<usize>,
     pub moment_rowadr: Vec<usize>,
@@ -88,6 +91,7 @@ pub struct Data {
     pub actuator_moment: Vec<f64>,
 
     // Velocity dependent.
+    pub ten_velocity: Vec<f64>,
     pub actuator_velocity: Vec<f64>,
     pub cvel: Vec<f64>,
     pub cdof_dot: Vec<f64>,
@@ -219,6 +223,9 @@ impl Data {
             qM: vec![0.0; m.nM],
             qLD: vec![0.0; m.nM],
             qLDiagInv: vec![0.0; nv],
+            ten_length: vec![0.0; m.ntendon],
+            ten_J: vec![0.0; m.nJten],
+            ten_velocity: vec![0.0; m.ntendon],
             actuator_length: vec![0.0; nu],
             moment_rownnz: m.actuator_momentnum.clone(),
             moment_rowadr,
@@ -318,7 +325,19 @@ pub fn buffer_bytes(m: &Model) -> Vec<(&'static str, usize)> {
     // Counts of f64 per dimension, as allocated in `with_capacities`.
     let per_nv = 18 + 2 * 6 + 2 * 4;
     let per_body = 6 + 3 + 4 + 9 + 3 + 9 + 3 + 10 + 10 + 6 + 6 + 6;
-    let small = f * (2 * nq + per_nv * nv + per_body * nb + 6 * nj + 12 * ng + 12 * ns + 7 * m.nmocap + 4 * m.nM + 4 * nu + njmom)
+    let small = f
+        * (2 * nq
+            + per_nv * nv
+            + per_body * nb
+            + 6 * nj
+            + 12 * ng
+            + 12 * ns
+            + 7 * m.nmocap
+            + 4 * m.nM
+            + 4 * nu
+            + njmom
+            + 2 * m.ntendon
+            + m.nJten)
         + size_of::<usize>() * (2 * nu + njmom);
     let mut out = vec![
         ("state and stage arrays", small),
@@ -416,6 +435,9 @@ data_fields!(
     qM,
     qLD,
     qLDiagInv,
+    ten_length,
+    ten_J,
+    ten_velocity,
     actuator_length,
     actuator_moment,
     actuator_velocity,

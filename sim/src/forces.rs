@@ -5,13 +5,14 @@
 use mxt_scene::scene::{BiasType, GainType, JointType};
 
 use crate::data::Data;
-use crate::model::{disable, Model, NBIAS, NGAIN};
+use crate::model::{disable, Model, TrnType, NBIAS, NGAIN};
 use mxt_math::{add, cross, normalize4, q4, sub, sub_quat, v3};
 
 use crate::spatial::dot6;
 
-/// Joint springs (towards `qpos_spring`) and dof dampers:
-/// `qfrc_spring`, `qfrc_damper`, and their sum `qfrc_passive`.
+/// Joint springs (towards `qpos_spring`), dof dampers, then the tendons'
+/// springs and dampers: `qfrc_spring`, `qfrc_damper`, and their sum
+/// `qfrc_passive`.
 pub fn passive(m: &Model, d: &mut Data) {
     d.qfrc_spring.fill(0.0);
     d.qfrc_damper.fill(0.0);
@@ -47,6 +48,7 @@ pub fn passive(m: &Model, d: &mut Data) {
             }
         }
     }
+    crate::tendon::tendon_passive(m, d);
     for i in 0..m.nv {
         d.qfrc_passive[i] = d.qfrc_spring[i] + d.qfrc_damper[i];
     }
@@ -62,15 +64,29 @@ fn ball_spring(d: &mut Data, m: &Model, qa: usize, da: usize, k: f64) {
     }
 }
 
-/// Actuator lengths and moment arms (joint transmissions on hinges and slides).
+/// Actuator lengths and moment arms: `gear * qpos` and `gear` for joint
+/// transmissions (hinges and slides), `gear * ten_length` and
+/// `gear * ten_J` (over the tendon's dofs) for tendon transmissions.
 pub fn transmission(m: &Model, d: &mut Data) {
     for i in 0..m.nu {
-        let jid = m.actuator_trnid[i];
+        let id = m.actuator_trnid[i];
         let gear = m.actuator_gear[6 * i];
         let adr = d.moment_rowadr[i];
-        d.actuator_length[i] = d.qpos[m.jnt_qposadr[jid]] * gear;
-        d.moment_colind[adr] = m.jnt_dofadr[jid];
-        d.actuator_moment[adr] = gear;
+        match m.actuator_trntype[i] {
+            TrnType::Joint => {
+                d.actuator_length[i] = d.qpos[m.jnt_qposadr[id]] * gear;
+                d.moment_colind[adr] = m.jnt_dofadr[id];
+                d.actuator_moment[adr] = gear;
+            }
+            TrnType::Tendon => {
+                d.actuator_length[i] = d.ten_length[id] * gear;
+                let jadr = m.ten_J_rowadr[id];
+                for (k, &dof) in m.tendon_cols(id).iter().enumerate() {
+                    d.moment_colind[adr + k] = dof;
+                    d.actuator_moment[adr + k] = d.ten_J[jadr + k] * gear;
+                }
+            }
+        }
     }
 }
 

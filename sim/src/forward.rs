@@ -1,6 +1,6 @@
 //! The forward dynamics pipeline, in MuJoCo's order and under its names:
-//! `fwd_position` (kinematics, com_pos, crb, factor_m, transmission),
-//! `fwd_velocity` (com_vel, passive, rne, actuator velocities),
+//! `fwd_position` (kinematics, com_pos, tendon, crb, factor_m, transmission),
+//! `fwd_velocity` (tendon velocities, actuator velocities, com_vel, passive, rne),
 //! `fwd_actuation`, `fwd_acceleration` (qacc_smooth = M^-1 qfrc_smooth) and
 //! `fwd_constraint`.
 //!
@@ -16,12 +16,14 @@ use crate::forces::{actuation, actuator_velocity, passive, transmission, xfrc_ac
 use crate::inertia::{crb, factor_m, solve_m};
 use crate::kinematics::{com_pos, kinematics};
 use crate::model::Model;
+use crate::tendon::{tendon, tendon_velocity};
 use crate::velocity::{com_vel, rne};
 
 /// Position-dependent stages.
 pub fn fwd_position(m: &Model, d: &mut Data) {
     kinematics(m, d);
     com_pos(m, d);
+    tendon(m, d);
     crb(m, d);
     factor_m(m, d);
     fwd_collision(m, d);
@@ -31,6 +33,7 @@ pub fn fwd_position(m: &Model, d: &mut Data) {
 
 /// Velocity-dependent stages.
 pub fn fwd_velocity(m: &Model, d: &mut Data) {
+    tendon_velocity(m, d);
     actuator_velocity(m, d);
     com_vel(m, d);
     passive(m, d);

@@ -82,6 +82,21 @@ pub fn deriv_smooth_vel(m: &Model, d: &mut Data) {
         for i in 0..m.nv {
             d.qDeriv[m.dof_Madr[i]] -= m.dof_damping[i];
         }
+        // Tendon dampers: -b J'J, on the pairs that M's sparsity holds.
+        for t in 0..m.ntendon {
+            let b = m.tendon_damping[t];
+            if b == 0.0 {
+                continue;
+            }
+            let (adr, cols) = (m.ten_J_rowadr[t], m.tendon_cols(t));
+            for (p, &ip) in cols.iter().enumerate() {
+                for (q, &iq) in cols.iter().enumerate().take(p + 1) {
+                    if let Some(k) = sparse_index(m, ip, iq) {
+                        d.qDeriv[k] -= b * d.ten_J[adr + p] * d.ten_J[adr + q];
+                    }
+                }
+            }
+        }
     }
     if m.disabled(disable::ACTUATION) {
         return;

@@ -5,8 +5,8 @@
 //! The step is a pipeline of stages, each a plain function of
 //! `(&Model, &mut Data)` named after MuJoCo's:
 //!
-//! - position: [`kinematics`], [`com_pos`], [`crb`], [`factor_m`], [`transmission`];
-//! - velocity: [`com_vel`], [`passive`], [`rne`];
+//! - position: [`kinematics`], [`com_pos`], [`tendon`], [`crb`], [`factor_m`], [`transmission`];
+//! - velocity: [`tendon_velocity`], [`com_vel`], [`passive`], [`rne`];
 //! - [`actuation`], [`fwd_acceleration`], [`fwd_constraint`];
 //! - [`forward`] runs them all; [`step`] = forward + the integrator
 //!   ([`euler`], [`implicitfast`], [`runge_kutta4`]).
@@ -34,6 +34,7 @@ pub mod rng;
 pub mod setconst;
 pub mod solver;
 pub mod spatial;
+pub mod tendon;
 pub mod velocity;
 
 pub use data::{Data, DataError, WarningStat};
@@ -45,4 +46,5 @@ pub use kinematics::{com_pos, kinematics};
 pub use model::Model;
 pub use physics::{reset_data, step_checked, CpuPhysics, Field, Instability, Layout, Physics, PhysicsError};
 pub use setconst::setconst;
+pub use tendon::{tendon, tendon_velocity};
 pub use velocity::{com_vel, rne};

@@ -39,11 +39,8 @@ pub mod enable {
     pub const INVDISCRETE: u32 = 1 << 3;
 }
 
-/// Actuator transmission type (`mjtTrn`); only joints so far.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TrnType {
-    Joint,
-}
+/// Actuator transmission type (`mjtTrn`): joints and tendons so far.
+pub use mxt_scene::scene::TrnType;
 
 /// `mjOption`: the options the smooth dynamics read, plus those the
 /// constraint stages will read.
@@ -208,7 +205,47 @@ pub struct Model {
     pub site_pos: Vec<f64>,
     pub site_quat: Vec<f64>,
 
+    /// Fixed tendons (MuJoCo's `tendon_*`, `wrap_*`): tendon `t`'s terms
+    /// are wraps `tendon_adr[t] .. + tendon_num[t]`, each a joint
+    /// (`wrap_objid`) and its coefficient (`wrap_prm`).
+    pub ntendon: usize,
+    pub nwrap: usize,
+    pub tendon_adr: Vec<usize>,
+    pub tendon_num: Vec<usize>,
+    pub wrap_objid: Vec<usize>,
+    pub wrap_prm: Vec<f64>,
+    pub tendon_limited: Vec<bool>,
+    pub tendon_range: Vec<f64>,
+    pub tendon_margin: Vec<f64>,
+    pub tendon_stiffness: Vec<f64>,
+    pub tendon_damping: Vec<f64>,
+    pub tendon_frictionloss: Vec<f64>,
+    /// The spring's slack interval (2 per tendon); `[-1, -1]` in the scene
+    /// becomes the length at `qpos_spring` ([`crate::setconst`]).
+    pub tendon_lengthspring: Vec<f64>,
+    /// Length at `qpos0` ([`crate::setconst`]).
+    pub tendon_length0: Vec<f64>,
+    /// `J M^-1 J'` at `qpos0`: the diagonal approximation of the tendon's rows ([`crate::setconst`]).
+    pub tendon_invweight0: Vec<f64>,
+    pub tendon_solref_lim: Vec<f64>,
+    pub tendon_solimp_lim: Vec<f64>,
+    pub tendon_solref_fri: Vec<f64>,
+    pub tendon_solimp_fri: Vec<f64>,
+    /// The sparsity of `Data::ten_J`, fixed when the model compiles as in
+    /// MuJoCo 4: tendon `t`'s row holds its joints' dofs, ascending, at
+    /// `ten_J_rowadr[t] .. + ten_J_rownnz[t]` of `ten_J_colind` (`nJten`
+    /// in all). They are also the columns of its constraint rows and of a
+    /// tendon actuator's moment.
+    pub nJten: usize,
+    pub ten_J_rownnz: Vec<usize>,
+    pub ten_J_rowadr: Vec<usize>,
+    pub ten_J_colind: Vec<usize>,
+    /// The scene's `springlength` per tendon, kept so that
+    /// [`crate::setconst`] can recompute the automatic ones.
+    pub tendon_springlength_spec: Vec<f64>,
+
     pub actuator_trntype: Vec<TrnType>,
+    /// The joint or tendon id of each actuator (per `actuator_trntype`).
     pub actuator_trnid: Vec<usize>,
     pub actuator_gear: Vec<f64>,
     pub actuator_dyntype: Vec<DynType>,
@@ -235,6 +272,7 @@ pub struct Model {
     pub names_jnt: Vec<String>,
     pub names_geom: Vec<String>,
     pub names_site: Vec<String>,
+    pub names_tendon: Vec<String>,
     pub names_actuator: Vec<String>,
 
     /// MuJoCo's `stat.meaninertia`: the mean diagonal of the inertia at
@@ -318,6 +356,7 @@ impl Model {
         m.bodies_joints_and_dofs(scene, c)?;
         m.geoms_and_sites(scene, c)?;
         m.tree_sparse_layout();
+        m.tendons(scene)?;
         m.actuators(scene)?;
         m.contact_pairs(scene)?;
         // A model built with contacts off may hold geom pairs mxt has no
@@ -528,26 +567,94 @@ impl Model {
         self.tree_dofadr[t]..self.tree_dofadr[t] + self.tree_dofnum[t]
     }
 
-    /// Actuators (joint transmissions only).
+    /// Fixed tendons: their joints resolved to ids (hinges and slides).
+    fn tendons(&mut self, scene: &Scene) -> Result<()> {
+        let m = self;
+        m.ntendon = scene.tendons.len();
+        for t in &scene.tendons {
+            let tctx = || ctx(scene, &format!("tendon '{}'", t.name));
+            m.tendon_adr.push(m.wrap_objid.len());
+            m.tendon_num.push(t.joints.len());
+            if t.joints.is_empty() {
+                return Err(Error::invalid(tctx(), "a fixed tendon needs at least one joint"));
+            }
+            for w in &t.joints {
+                let jid = m.joint_id(&w.joint).ok_or_else(|| Error::invalid(tctx(), format!("joint '{}' does not exist", w.joint)))?;
+                if !matches!(m.jnt_type[jid], JointType::Hinge | JointType::Slide) {
+                    return Err(Error::invalid(
+                        tctx(),
+                        format!("joint '{}' is {:?}; fixed tendons take hinges and slides", w.joint, m.jnt_type[jid]),
+                    ));
+                }
+                m.wrap_objid.push(jid);
+                m.wrap_prm.push(w.coef);
+            }
+            let mut cols: Vec<usize> = t.joints.iter().filter_map(|w| m.joint_id(&w.joint)).map(|j| m.jnt_dofadr[j]).collect();
+            cols.sort_unstable();
+            if cols.windows(2).any(|w| w[0] == w[1]) {
+                return Err(Error::invalid(tctx(), "a joint is repeated (MuJoCo refuses it too)"));
+            }
+            m.ten_J_rowadr.push(m.ten_J_colind.len());
+            m.ten_J_rownnz.push(cols.len());
+            m.ten_J_colind.extend(cols);
+            m.tendon_limited.push(t.limited);
+            m.tendon_range.extend_from_slice(&t.range);
+            m.tendon_margin.push(t.margin);
+            m.tendon_stiffness.push(t.stiffness);
+            m.tendon_damping.push(t.damping);
+            m.tendon_frictionloss.push(t.frictionloss);
+            m.tendon_springlength_spec.extend_from_slice(&t.springlength);
+            m.tendon_lengthspring.extend_from_slice(&t.springlength);
+            m.tendon_solref_lim.extend_from_slice(&t.solreflimit);
+            m.tendon_solimp_lim.extend_from_slice(&t.solimplimit);
+            m.tendon_solref_fri.extend_from_slice(&t.solreffriction);
+            m.tendon_solimp_fri.extend_from_slice(&t.solimpfriction);
+            m.names_tendon.push(t.name.clone());
+        }
+        m.nwrap = m.wrap_objid.len();
+        m.nJten = m.ten_J_colind.len();
+        m.tendon_length0 = vec![0.0; m.ntendon];
+        m.tendon_invweight0 = vec![0.0; m.ntendon];
+        Ok(())
+    }
+
+    /// The dofs of tendon `t`'s `ten_J` row, ascending.
+    pub fn tendon_cols(&self, t: usize) -> &[usize] {
+        &self.ten_J_colind[self.ten_J_rowadr[t]..self.ten_J_rowadr[t] + self.ten_J_rownnz[t]]
+    }
+
+    /// Actuators: joint transmissions (hinges and slides) and tendon transmissions.
     fn actuators(&mut self, scene: &Scene) -> Result<()> {
         let m = self;
         m.nu = scene.actuators.len();
         for a in &scene.actuators {
             let actx = || ctx(scene, &format!("actuator '{}'", a.name));
-            let jid = m
-                .names_jnt
-                .iter()
-                .position(|n| *n == a.joint)
-                .ok_or_else(|| Error::invalid(actx(), format!("joint '{}' does not exist", a.joint)))?;
-            if !matches!(m.jnt_type[jid], JointType::Hinge | JointType::Slide) {
-                return Err(Error::invalid(
-                    actx(),
-                    format!("transmission on {:?} joint '{}' is not supported by mxt-sim (hinge and slide only)", m.jnt_type[jid], a.joint),
-                ));
+            match a.trntype {
+                TrnType::Joint => {
+                    let jid = m.joint_id(&a.joint).ok_or_else(|| Error::invalid(actx(), format!("joint '{}' does not exist", a.joint)))?;
+                    if !matches!(m.jnt_type[jid], JointType::Hinge | JointType::Slide) {
+                        return Err(Error::invalid(
+                            actx(),
+                            format!(
+                                "transmission on {:?} joint '{}' is not supported by mxt-sim (hinge and slide only)",
+                                m.jnt_type[jid], a.joint
+                            ),
+                        ));
+                    }
+                    m.actuator_trnid.push(jid);
+                    m.actuator_momentnum.push(1);
+                }
+                TrnType::Tendon => {
+                    let tid = m
+                        .names_tendon
+                        .iter()
+                        .position(|n| *n == a.joint)
+                        .ok_or_else(|| Error::invalid(actx(), format!("tendon '{}' does not exist", a.joint)))?;
+                    m.actuator_trnid.push(tid);
+                    m.actuator_momentnum.push(m.ten_J_rownnz[tid]);
+                }
             }
-            m.actuator_trntype.push(TrnType::Joint);
-            m.actuator_trnid.push(jid);
-            m.actuator_momentnum.push(1);
+            m.actuator_trntype.push(a.trntype);
             m.actuator_gear.extend_from_slice(&a.gear);
             m.actuator_dyntype.push(a.dyntype);
             m.actuator_gaintype.push(a.gaintype);
@@ -655,8 +762,9 @@ impl Model {
         if self.disabled(disable::CONSTRAINT) {
             return false;
         }
-        let limits = !self.disabled(disable::LIMIT) && self.jnt_limited.iter().any(|&l| l);
-        let friction = !self.disabled(disable::FRICTIONLOSS) && self.dof_frictionloss.iter().any(|&f| f > 0.0);
+        let limits = !self.disabled(disable::LIMIT) && self.jnt_limited.iter().chain(&self.tendon_limited).any(|&l| l);
+        let friction =
+            !self.disabled(disable::FRICTIONLOSS) && self.dof_frictionloss.iter().chain(&self.tendon_frictionloss).any(|&f| f > 0.0);
         let contacts = !self.disabled(disable::CONTACT)
             && self.ngeom > 1
             && self.geom_contype.iter().zip(&self.geom_conaffinity).any(|(&t, &a)| t != 0 || a != 0);
@@ -781,7 +889,9 @@ impl Model {
             Some(n) if n >= 0 => n as usize,
             _ => exact_con.min(NCON_FLOOR.max(NCON_PER_GEOM.saturating_mul(self.ngeom))),
         };
-        self.efc_row_cap = self.nv.min(2 * self.max_chain_dofs());
+        // A tendon's rows span its dofs, which may lie on several chains.
+        let tendon_cols = self.ten_J_rownnz.iter().copied().max().unwrap_or(0);
+        self.efc_row_cap = self.nv.min((2 * self.max_chain_dofs()).max(tendon_cols));
         let exact_rows = crate::constraint::max_rows(self);
         let fixed = crate::constraint::fixed_rows(self);
         self.nefc_max = match size.njmax {
@@ -1001,6 +1111,9 @@ impl Model {
             "nmocap" => self.nmocap,
             "npair" => self.npair,
             "nexclude" => self.nexclude,
+            "ntendon" => self.ntendon,
+            "nwrap" => self.nwrap,
+            "nJten" => self.nJten,
             _ => return None,
         })
     }
@@ -1077,6 +1190,19 @@ model_fields!(
     actuator_forcerange: nu x 2,
     qpos0: nq x 1,
     qpos_spring: nq x 1,
+    wrap_prm: nwrap x 1,
+    tendon_range: ntendon x 2,
+    tendon_margin: ntendon x 1,
+    tendon_stiffness: ntendon x 1,
+    tendon_damping: ntendon x 1,
+    tendon_frictionloss: ntendon x 1,
+    tendon_lengthspring: ntendon x 2,
+    tendon_length0: ntendon x 1,
+    tendon_invweight0: ntendon x 1,
+    tendon_solref_lim: ntendon x 2,
+    tendon_solimp_lim: ntendon x 5,
+    tendon_solref_fri: ntendon x 2,
+    tendon_solimp_fri: ntendon x 5,
     pair_friction: npair x 5,
     pair_solref: npair x 2,
     pair_solreffriction: npair x 2,
@@ -1133,6 +1259,12 @@ model_int_fields!(
     geom_priority: ngeom x 1,
     site_bodyid: nsite x 1,
     actuator_trnid: nu x 1,
+    tendon_adr: ntendon x 1,
+    tendon_num: ntendon x 1,
+    wrap_objid: nwrap x 1,
+    ten_J_rownnz: ntendon x 1,
+    ten_J_rowadr: ntendon x 1,
+    ten_J_colind: nJten x 1,
     pair_geom1: npair x 1,
     pair_geom2: npair x 1,
     pair_dim: npair x 1,

@@ -3,7 +3,8 @@
 //! user calls [`setconst`] after editing it (MuJoCo's `mj_setConst`).
 //!
 //! - [`setconst`] (`mj_setConst`): `body_subtreemass`, `geom_rbound`,
-//!   `dof_invweight0` and `body_invweight0`;
+//!   `dof_invweight0`, `body_invweight0`, and per tendon `tendon_length0`,
+//!   `tendon_invweight0` and the automatic `tendon_lengthspring`;
 //! - [`set_stat`]: `stat_meaninertia`, which MuJoCo 4.0.1 computes in its
 //!   compiler only (`mj_setConst` leaves `m.stat` alone; checked with the
 //!   Python bindings), so [`setconst`] leaves it too.
@@ -28,6 +29,47 @@ pub fn setconst(m: &mut Model) {
     subtree_mass(m);
     rbound(m);
     invweight0(m);
+    tendon_constants(m);
+}
+
+/// Per tendon: `tendon_length0` and `tendon_invweight0 = J M^-1 J'` at
+/// `qpos0`, and the automatic spring lengths (`springlength` -1 -1: the
+/// length at `qpos_spring`), as MuJoCo's `mj_setConst`.
+fn tendon_constants(m: &mut Model) {
+    if m.ntendon == 0 {
+        return;
+    }
+    let nv = m.nv;
+    let mut d = position_scratch(m);
+    kinematics(m, &mut d);
+    com_pos(m, &mut d);
+    crate::tendon::tendon(m, &mut d);
+    crb(m, &mut d);
+    factor_m(m, &mut d);
+    let mut row = vec![0.0; nv];
+    let mut x = vec![0.0; nv];
+    for t in 0..m.ntendon {
+        m.tendon_length0[t] = d.ten_length[t];
+        row.fill(0.0);
+        for (dof, j) in crate::tendon::ten_j_row(m, &d, t) {
+            row[dof] = j;
+        }
+        x.copy_from_slice(&row);
+        crate::inertia::solve_m(m, &d, &mut x);
+        m.tendon_invweight0[t] = row.iter().zip(&x).map(|(j, v)| j * v).sum();
+    }
+    d.qpos.copy_from_slice(&m.qpos_spring);
+    kinematics(m, &mut d);
+    com_pos(m, &mut d);
+    crate::tendon::tendon(m, &mut d);
+    for t in 0..m.ntendon {
+        let spec = [m.tendon_springlength_spec[2 * t], m.tendon_springlength_spec[2 * t + 1]];
+        if spec == [-1.0, -1.0] {
+            m.tendon_lengthspring[2 * t..2 * t + 2].fill(d.ten_length[t]);
+        } else {
+            m.tendon_lengthspring[2 * t..2 * t + 2].copy_from_slice(&spec);
+        }
+    }
 }
 
 /// `stat_meaninertia`: the mean diagonal of the inertia at `qpos0` (what

@@ -25,3 +25,15 @@ pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
+
+/// The folder of the oracle venv's Python package `module` (e.g.
+/// `dm_control`, `gymnasium`): their models are test inputs read in place.
+pub fn package_dir(module: &str) -> std::path::PathBuf {
+    let python = oracle::find_python().unwrap_or_else(|e| panic!("{e}"));
+    let out = std::process::Command::new(&python)
+        .args(["-c", &format!("import os, {module}; print(os.path.dirname({module}.__file__))")])
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}", python.display()));
+    assert!(out.status.success(), "{module} is not installed in the oracle venv: {}", String::from_utf8_lossy(&out.stderr));
+    std::path::PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}

@@ -17,13 +17,13 @@ use std::path::{Path, PathBuf};
 use roxmltree::Document;
 
 use self::attrs::{El, Tri};
-use self::spec::{apply_actuator, apply_geom, apply_joint, apply_pair, apply_site, read_orient, ActKind, Class, Orient};
+use self::spec::{apply_actuator, apply_geom, apply_joint, apply_pair, apply_site, apply_tendon, read_orient, ActKind, Class, Orient};
 use super::TASK_TEXT_NAME;
 use crate::compiled;
 use crate::error::{Error, Result};
 use crate::scene::{
     Body, CompilerSettings, Cone, Exclude, Flags, GeomType, InertiaFromGeom, Inertial, Integrator, Jacobian, Joint, JointType, Quat, Scene,
-    SimOptions, Solver,
+    SimOptions, Solver, TendonJoint, TrnType,
 };
 use crate::task::Task;
 use mxt_math as math;
@@ -185,6 +185,7 @@ struct Names {
     joint: HashSet<String>,
     geom: HashSet<String>,
     site: HashSet<String>,
+    tendon: HashSet<String>,
     actuator: HashSet<String>,
 }
 
@@ -248,10 +249,10 @@ impl<'a> Reader<'a> {
         let top = self.children(root)?;
         for el in &top {
             match el.tag() {
-                "compiler" | "option" | "size" | "default" | "custom" | "worldbody" | "contact" | "actuator" => {}
+                "compiler" | "option" | "size" | "default" | "custom" | "worldbody" | "contact" | "tendon" | "actuator" => {}
                 // Rendering, sensing and initial states: no effect on the model's dynamics.
                 "asset" | "visual" | "statistic" | "sensor" | "keyframe" => {}
-                "equality" | "tendon" | "deformable" | "extension" => {
+                "equality" | "deformable" | "extension" => {
                     if let Some(c) = el.node.children().find(|n| n.is_element()) {
                         let c = El { node: c, ..*el };
                         return Err(c.err(None, format!("<{}> elements are not supported by mxt", el.tag())));
@@ -289,6 +290,9 @@ impl<'a> Reader<'a> {
         }
         for el in of("contact") {
             self.read_contact(el)?;
+        }
+        for el in of("tendon") {
+            self.read_tendons(el)?;
         }
         for el in of("actuator") {
             self.read_actuators(el)?;
@@ -578,9 +582,10 @@ impl<'a> Reader<'a> {
                 "position" => apply_actuator(c, &mut class.act, ActKind::Position, false)?,
                 "velocity" => apply_actuator(c, &mut class.act, ActKind::Velocity, false)?,
                 "pair" => apply_pair(c, &mut class.pair, false)?,
+                "tendon" => apply_tendon(c, &mut class.tendon, false)?,
                 // Defaults of rendering objects, and of objects that are rejected
                 // wherever they are instantiated (so their defaults cannot act).
-                "camera" | "light" | "material" | "mesh" | "texture" | "tendon" | "equality" | "flex" | "skin" => {}
+                "camera" | "light" | "material" | "mesh" | "texture" | "equality" | "flex" | "skin" => {}
                 t @ ("cylinder" | "muscle" | "adhesion" | "damper" | "intvelocity" | "plugin") => {
                     return Err(c.err(None, format!("<{t}> actuators are not supported by mxt")));
                 }
@@ -948,6 +953,58 @@ impl<'a> Reader<'a> {
         Ok(())
     }
 
+    /// `<tendon>`: fixed tendons, each a list of `<joint joint coef>`
+    /// terms on hinge or slide joints; spatial tendons are refused.
+    fn read_tendons(&mut self, el: El<'a>) -> Result<()> {
+        el.check(&[], &[])?;
+        for c in self.children(el)? {
+            self.count_object(&c)?;
+            match c.tag() {
+                "fixed" => {}
+                "spatial" => return Err(c.err(None, "spatial tendons are not supported by mxt (fixed tendons are)")),
+                t => return Err(c.err(None, format!("unknown element <{t}> in <tendon>"))),
+            }
+            let mut spec = self.class(&c, "main")?.tendon.clone();
+            apply_tendon(&c, &mut spec, true)?;
+            let mut t = spec.t;
+            t.name = c.get("name").unwrap_or_default().to_string();
+            claim(&mut self.names.tendon, &t.name, "tendon", &c)?;
+            t.limited = self.resolve_limited(&c, spec.limited, t.range, "limited", "range")?;
+            if t.limited && t.range[0] >= t.range[1] {
+                return Err(c.err(Some("range"), format!("a limited tendon needs range[0] < range[1], got {} {}", t.range[0], t.range[1])));
+            }
+            for w in self.children(c)? {
+                self.count_object(&w)?;
+                if w.tag() != "joint" {
+                    return Err(w.err(None, format!("unknown or unsupported element <{}> in a fixed tendon", w.tag())));
+                }
+                w.check(&["joint", "coef"], &[])?;
+                let joint = w.get("joint").ok_or_else(|| w.err(Some("joint"), "missing required attribute"))?;
+                let coef = w.f64("coef")?.ok_or_else(|| w.err(Some("coef"), "missing required attribute"))?;
+                let kind = self.scene.joints().find(|(_, j)| j.name == joint).map(|(_, j)| j.kind);
+                match kind {
+                    None => return Err(w.err(Some("joint"), format!("unknown joint '{}'", attrs::shown(joint)))),
+                    Some(JointType::Hinge | JointType::Slide) => {}
+                    Some(k) => {
+                        return Err(w.err(
+                            Some("joint"),
+                            format!("joint '{}' is {k:?}; a fixed tendon takes hinge and slide joints", attrs::shown(joint)),
+                        ))
+                    }
+                }
+                if t.joints.iter().any(|j| j.joint == joint) {
+                    return Err(w.err(Some("joint"), format!("joint '{}' is repeated in the tendon", attrs::shown(joint))));
+                }
+                t.joints.push(TendonJoint { joint: joint.to_string(), coef });
+            }
+            if t.joints.is_empty() {
+                return Err(c.err(None, "a fixed tendon needs at least one <joint>"));
+            }
+            self.scene.tendons.push(t);
+        }
+        Ok(())
+    }
+
     fn read_actuators(&mut self, el: El<'a>) -> Result<()> {
         el.check(&[], &[])?;
         for c in self.children(el)? {
@@ -967,14 +1024,26 @@ impl<'a> Reader<'a> {
             let mut a = spec.a;
             a.name = c.get("name").unwrap_or_default().to_string();
             claim(&mut self.names.actuator, &a.name, "actuator", &c)?;
-            a.joint = c
-                .get("joint")
-                .ok_or_else(|| c.err(Some("joint"), "missing transmission target (mxt supports joint transmissions)"))?
-                .to_string();
+            (a.trntype, a.joint) = match (c.get("joint"), c.get("tendon")) {
+                (Some(j), None) => (TrnType::Joint, j.to_string()),
+                (None, Some(t)) => (TrnType::Tendon, t.to_string()),
+                (Some(_), Some(_)) => {
+                    return Err(c.err(Some("tendon"), "an actuator has one transmission target: give 'joint' or 'tendon'"))
+                }
+                (None, None) => {
+                    return Err(c.err(Some("joint"), "missing transmission target (mxt supports joint and tendon transmissions)"))
+                }
+            };
             a.ctrllimited = self.resolve_limited(&c, spec.ctrllimited, a.ctrlrange, "ctrllimited", "ctrlrange")?;
             a.forcelimited = self.resolve_limited(&c, spec.forcelimited, a.forcerange, "forcelimited", "forcerange")?;
             a.actlimited = self.resolve_limited(&c, spec.actlimited, a.actrange, "actlimited", "actrange")?;
-            self.actuator_joints.push((c, a.joint.clone()));
+            if a.trntype == TrnType::Tendon {
+                if !self.names.tendon.contains(&a.joint) {
+                    return Err(c.err(Some("tendon"), format!("unknown tendon '{}'", attrs::shown(&a.joint))));
+                }
+            } else {
+                self.actuator_joints.push((c, a.joint.clone()));
+            }
             self.scene.actuators.push(a);
         }
         Ok(())

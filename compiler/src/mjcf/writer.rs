@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use super::{fmt_f64, TASK_TEXT_NAME};
 use crate::scene::{
     Actuator, BiasType, Body, Cone, ContactPair, DynType, Exclude, Flags, GainType, Geom, InertiaFromGeom, Integrator, Jacobian, Joint,
-    JointType, Scene, Site, Solver,
+    JointType, Scene, Site, Solver, Tendon, TrnType,
 };
 
 /// One element's opening tag under construction.
@@ -125,6 +125,13 @@ pub(super) fn write(scene: &Scene) -> String {
     }
     close(&mut out, 1, "worldbody");
 
+    if !scene.tendons.is_empty() {
+        line(&mut out, 1, "<tendon>");
+        for t in &scene.tendons {
+            write_tendon(t, &mut out);
+        }
+        close(&mut out, 1, "tendon");
+    }
     if !scene.actuators.is_empty() {
         line(&mut out, 1, "<actuator>");
         for a in &scene.actuators {
@@ -421,10 +428,36 @@ pub(super) fn biastype_keyword(b: BiasType) -> &'static str {
     }
 }
 
+fn write_tendon(t: &Tendon, out: &mut String) {
+    Tag::new("fixed")
+        .name(&t.name)
+        .bool("limited", t.limited)
+        .vec("range", &t.range)
+        .num("margin", t.margin)
+        .num("stiffness", t.stiffness)
+        .num("damping", t.damping)
+        .num("frictionloss", t.frictionloss)
+        .vec("springlength", &t.springlength)
+        .vec("solreflimit", &t.solreflimit)
+        .vec("solimplimit", &t.solimplimit)
+        .vec("solreffriction", &t.solreffriction)
+        .vec("solimpfriction", &t.solimpfriction)
+        .int("group", t.group)
+        .open(out, 2);
+    for j in &t.joints {
+        Tag::new("joint").attr("joint", &j.joint).num("coef", j.coef).empty(out, 3);
+    }
+    close(out, 2, "fixed");
+}
+
 fn write_actuator(a: &Actuator, out: &mut String) {
+    let target = match a.trntype {
+        TrnType::Joint => "joint",
+        TrnType::Tendon => "tendon",
+    };
     Tag::new("general")
         .name(&a.name)
-        .attr("joint", &a.joint)
+        .attr(target, &a.joint)
         .vec("gear", &a.gear)
         .bool("ctrllimited", a.ctrllimited)
         .vec("ctrlrange", &a.ctrlrange)

@@ -27,10 +27,23 @@ pub fn unimal_fixtures() -> Vec<PathBuf> {
     files
 }
 
-/// dm_control suite models that use only what mxt supports (no tendons,
-/// equality constraints, meshes or height fields).
-pub const SUITE_MODELS: [&str; 11] =
-    ["acrobot", "cartpole", "cheetah", "finger", "hopper", "humanoid", "humanoid_CMU", "pendulum", "reacher", "swimmer", "walker"];
+/// dm_control suite models that use only what mxt reads (no spatial
+/// tendons, equality constraints, meshes or height fields).
+pub const SUITE_MODELS: [&str; 13] = [
+    "acrobot",
+    "cartpole",
+    "cheetah",
+    "finger",
+    "hopper",
+    "humanoid",
+    "humanoid_CMU",
+    "lqr",
+    "pendulum",
+    "point_mass",
+    "reacher",
+    "swimmer",
+    "walker",
+];
 
 /// The oracle's Python: `MXT_ORACLE_PYTHON`, else the project's `.venv`,
 /// else the developer venv at /tmp/vtest.

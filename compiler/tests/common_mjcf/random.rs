@@ -320,6 +320,42 @@ pub fn random_scene(seed: u64) -> Scene {
         s.actuators.push(a);
     }
 
+    // Fixed tendons over the hinges and slides, some driven by an actuator.
+    let scalar: Vec<&String> = joints.iter().filter(|(_, k)| matches!(k, JointType::Hinge | JointType::Slide)).map(|(n, _)| n).collect();
+    if !scalar.is_empty() {
+        for k in 0..r.below(3) {
+            let mut t = Tendon::new(if r.coin(0.8) { r.name("tendon", k) } else { String::new() });
+            let mut pool = scalar.clone();
+            for _ in 0..1 + r.below(pool.len().min(3)) {
+                let j = pool.remove(r.below(pool.len()));
+                t.joints.push(TendonJoint { joint: j.clone(), coef: r.range(-2.0, 2.0) });
+            }
+            t.limited = r.coin(0.5);
+            t.range = if t.limited { [-r.range(0.1, 1.0), r.range(0.1, 1.0)] } else { [0.0, 0.0] };
+            t.margin = r.range(0.0, 0.1);
+            t.stiffness = r.range(0.0, 5.0);
+            t.damping = r.range(0.0, 1.0);
+            t.frictionloss = if r.coin(0.5) { r.range(0.0, 0.5) } else { 0.0 };
+            t.springlength = match r.below(3) {
+                0 => [-1.0, -1.0],
+                1 => [r.range(-0.5, 0.5); 2],
+                _ => {
+                    let lo = r.range(-0.5, 0.0);
+                    [lo, lo + r.range(0.0, 0.5)]
+                }
+            };
+            t.solreflimit = [r.range(0.01, 0.05), r.range(0.5, 1.5)];
+            t.solimpfriction[0] = r.range(0.5, 0.9);
+            t.group = r.below(4) as i32;
+            if !t.name.is_empty() && r.coin(0.5) {
+                let mut a = Actuator::motor(r.name("tendon_act", k), t.name.clone(), r.range(0.5, 5.0));
+                a.trntype = TrnType::Tendon;
+                s.actuators.push(a);
+            }
+            s.tendons.push(t);
+        }
+    }
+
     let names: Vec<String> = s.bodies.iter().map(|b| b.name.clone()).collect();
     for k in 0..r.below(3) {
         let (b1, b2) = (names[r.below(names.len())].clone(), names[r.below(names.len())].clone());

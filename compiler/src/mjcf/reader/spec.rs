@@ -6,8 +6,8 @@
 use super::attrs::{El, Tri};
 use crate::error::Result;
 use crate::scene::{
-    Actuator, BiasType, ContactPair, DynType, GainType, Geom, GeomType, Joint, JointType, Quat, Site, Vec3, DEFAULT_SOLIMP, DEFAULT_SOLREF,
-    QUAT_IDENTITY,
+    Actuator, BiasType, ContactPair, DynType, GainType, Geom, GeomType, Joint, JointType, Quat, Site, Tendon, Vec3, DEFAULT_SOLIMP,
+    DEFAULT_SOLREF, QUAT_IDENTITY,
 };
 
 /// An orientation as written; resolved to a quaternion once `compiler angle`
@@ -66,10 +66,18 @@ pub(super) struct ActSpec {
     pub actlimited: Tri,
 }
 
+/// Tendon settings; `limited` is resolved against `range` at the instance.
+#[derive(Clone, Debug)]
+pub(super) struct TendonSpec {
+    pub t: Tendon,
+    pub limited: Tri,
+}
+
 /// One default class: a specification per element type.
 #[derive(Clone, Debug)]
 pub(super) struct Class {
     pub joint: JointSpec,
+    pub tendon: TendonSpec,
     pub geom: GeomSpec,
     pub site: SiteSpec,
     pub act: ActSpec,
@@ -83,6 +91,7 @@ impl Class {
         geom.name.clear();
         Class {
             joint: JointSpec { j: Joint::new("", JointType::Hinge), limited: Tri::Auto },
+            tendon: TendonSpec { t: Tendon::new(""), limited: Tri::Auto },
             geom: GeomSpec { g: geom, orient: Orient::Quat(QUAT_IDENTITY) },
             site: SiteSpec { s: Site::new(""), orient: Orient::Quat(QUAT_IDENTITY) },
             act: ActSpec { a: Actuator::motor("", "", 1.0), ctrllimited: Tri::Auto, forcelimited: Tri::Auto, actlimited: Tri::Auto },
@@ -207,6 +216,96 @@ pub(super) fn apply_joint(el: &El, spec: &mut JointSpec, instance: bool) -> Resu
     ] {
         if let Some(v) = el.f64(name)? {
             *dst = v;
+        }
+    }
+    Ok(())
+}
+
+/// A `<default><tendon>` or a `<fixed>` tendon's own attributes. In a
+/// default class the visual attributes of spatial tendons are accepted
+/// too (they cannot act on a fixed tendon).
+pub(super) fn apply_tendon(el: &El, spec: &mut TendonSpec, instance: bool) -> Result<()> {
+    let known = instance_attrs(
+        instance,
+        &[
+            "limited",
+            "range",
+            "margin",
+            "stiffness",
+            "damping",
+            "frictionloss",
+            "springlength",
+            "solreflimit",
+            "solimplimit",
+            "solreffriction",
+            "solimpfriction",
+            "armature",
+            "actuatorfrclimited",
+            "actuatorfrcrange",
+            "springyield",
+        ],
+    );
+    let visual: &[&str] = if instance { &["group", "user"] } else { &["group", "user", "width", "rgba", "material"] };
+    el.check(&known, visual)?;
+    let t = &mut spec.t;
+    if let Some(l) = el.tri("limited")? {
+        spec.limited = l;
+    }
+    if let Some(r) = el.vec::<2>("range")? {
+        t.range = r;
+    }
+    // More than one number makes MuJoCo's polynomial (nonlinear) spring or damper.
+    for (name, dst) in [("stiffness", &mut t.stiffness), ("damping", &mut t.damping)] {
+        let mut v = [*dst, 0.0, 0.0];
+        if el.partial(name, &mut v)? {
+            if v[1] != 0.0 || v[2] != 0.0 {
+                return Err(el.err(Some(name), format!("polynomial tendon {name} (more than one number) is not supported")));
+            }
+            *dst = v[0];
+        }
+    }
+    for (name, dst) in [("margin", &mut t.margin), ("frictionloss", &mut t.frictionloss)] {
+        if let Some(v) = el.f64(name)? {
+            *dst = v;
+        }
+    }
+    // One number sets both ends; NaN marks what the attribute did not write.
+    let mut sl = [f64::NAN; 2];
+    if el.partial("springlength", &mut sl)? {
+        if sl[0].is_nan() {
+            return Err(el.err(Some("springlength"), "expected one or two numbers"));
+        }
+        if sl[1].is_nan() {
+            sl[1] = sl[0];
+        }
+        if sl != [-1.0, -1.0] && sl[0] > sl[1] {
+            return Err(el.err(Some("springlength"), format!("the first length {} is above the second {}", sl[0], sl[1])));
+        }
+        t.springlength = sl;
+    }
+    el.partial("solreflimit", &mut t.solreflimit)?;
+    el.partial("solimplimit", &mut t.solimplimit)?;
+    el.partial("solreffriction", &mut t.solreffriction)?;
+    el.partial("solimpfriction", &mut t.solimpfriction)?;
+    if let Some(g) = el.int_in::<i32>("group", i32::MIN as i64, i32::MAX as i64)? {
+        t.group = g;
+    }
+    if let Some(a) = el.f64("armature")? {
+        if a != 0.0 {
+            return Err(el.err(Some("armature"), "tendon armature is not supported"));
+        }
+    }
+    if let Some(Tri::True) = el.tri("actuatorfrclimited")? {
+        return Err(el.err(Some("actuatorfrclimited"), "tendon actuator force limits are not supported"));
+    }
+    if let Some(r) = el.vec::<2>("actuatorfrcrange")? {
+        if r != [0.0, 0.0] {
+            return Err(el.err(Some("actuatorfrcrange"), "tendon actuator force limits are not supported"));
+        }
+    }
+    if let Some(y) = el.f64("springyield")? {
+        if y != 0.0 {
+            return Err(el.err(Some("springyield"), "plastic tendon springs (springyield) are not supported"));
         }
     }
     Ok(())
@@ -405,8 +504,11 @@ pub(super) fn apply_actuator(el: &El, spec: &mut ActSpec, kind: ActKind, instanc
         ActKind::Velocity => known.push("kv"),
     }
     el.check(&known, &["group", "user", "lengthrange"])?;
-    for t in ["tendon", "site", "refsite", "body", "cranksite", "slidersite", "jointinparent"] {
-        el.reject(t, "only joint transmissions are supported")?;
+    if !instance {
+        el.reject("tendon", "a default class cannot name a transmission target")?;
+    }
+    for t in ["site", "refsite", "body", "cranksite", "slidersite", "jointinparent"] {
+        el.reject(t, "only joint and tendon transmissions are supported")?;
     }
     if let Some(c) = el.f64("cranklength")? {
         if c != 0.0 {

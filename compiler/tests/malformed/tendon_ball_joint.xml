@@ -1,0 +1,14 @@
+<mujoco>
+  <worldbody>
+    <body name="a">
+      <joint name="hinge" type="hinge"/>
+      <joint name="ball" type="ball"/>
+      <geom type="sphere" size="0.1"/>
+    </body>
+  </worldbody>
+  <tendon>
+    <fixed name="t">
+      <joint joint="ball" coef="1"/>
+    </fixed>
+  </tendon>
+</mujoco>
