@@ -320,7 +320,7 @@ fn random_contact_models() {
     }
     total.assert_clean("random contact models");
     assert!(total.rows_by_type.len() >= 5, "row types covered: {:?}", total.rows_by_type);
-    for kind in ["friction_tendon", "limit_tendon"] {
+    for kind in ["equality", "friction_tendon", "limit_tendon"] {
         assert!(total.rows_by_type.get(kind).is_some_and(|&n| n > 0), "no {kind} rows: {:?}", total.rows_by_type);
     }
 }

@@ -467,9 +467,11 @@ fn package_models() -> Vec<(String, PathBuf)> {
         "humanoid",
         "humanoid_CMU",
         "lqr",
+        "manipulator",
         "pendulum",
         "point_mass",
         "reacher",
+        "stacker",
         "walker",
     ] {
         out.push((format!("dm_control/{f}"), suite.join(format!("{f}.xml"))));
@@ -485,11 +487,12 @@ fn package_models() -> Vec<(String, PathBuf)> {
 fn package_models_match_mujoco_stage_by_stage() {
     let mut o = Oracle::start();
     let mut worst = Worst::default();
-    let mut tendons = 0;
+    let (mut tendons, mut equalities) = (0, 0);
     let off = ["contact", "limit", "frictionloss"];
     for (k, (name, path)) in package_models().into_iter().enumerate() {
         let mut scene = mxt_compiler::mjcf::read_mjcf_file(&path).unwrap_or_else(|e| panic!("{name}: mxt cannot read it: {e}"));
         tendons += scene.tendons.len();
+        equalities += scene.equalities.len();
         let f = &mut scene.option.flags;
         (f.contact, f.limit, f.frictionloss) = (false, false, false);
         let handle = o.load_path(&path);
@@ -497,6 +500,6 @@ fn package_models_match_mujoco_stage_by_stage() {
         check_loaded(&mut o, &scene, handle, &name, 2, k as u64, &mut worst);
         check_scene(&mut o, &scene, &write_mjcf(&scene), &format!("{name} (re-emitted)"), 1, k as u64, &mut worst);
     }
-    assert!(tendons >= 4, "the package models' tendons were not read ({tendons})");
+    assert!(tendons >= 4 && equalities >= 2, "the package models' tendons ({tendons}) or equalities ({equalities}) were not read");
     worst.check("package models", STAGE_TOL);
 }

@@ -10,7 +10,7 @@ use mxt_compiler::mjcf::{read_mjcf_file, read_mjcf_str};
 use mxt_compiler::Error;
 
 /// Every corpus file with words its error message must contain.
-const EXPECTED: [(&str, &[&str]); 37] = [
+const EXPECTED: [(&str, &[&str]); 40] = [
     ("bad_xml.xml", &["malformed XML", ":3:"]),
     ("empty.xml", &["malformed XML"]),
     ("bad_root.xml", &["<robot>", "root element must be <mujoco>"]),
@@ -30,6 +30,9 @@ const EXPECTED: [(&str, &[&str]); 37] = [
     ("tendon_actuator_unknown.xml", &["<motor>", "'tendon'", "unknown tendon 'cable'"]),
     ("tendon_polynomial.xml", &["<fixed>", "'stiffness'", "polynomial"]),
     ("equality.xml", &["<weld>", "not supported"]),
+    ("equality_unknown_joint.xml", &[":10:", "<joint>", "'joint2'", "unknown joint 'knee'"]),
+    ("equality_ball_joint.xml", &["<joint>", "'joint1'", "hinges and slides"]),
+    ("equality_unknown_tendon.xml", &["<tendon>", "'tendon1'", "unknown tendon 'cable'"]),
     ("mesh_geom.xml", &["<geom>", "'type'", "mesh"]),
     ("unknown_class.xml", &[":7:", "<joint>", "'class'", "unknown default class 'arm'"]),
     ("joint_in_world.xml", &["<joint>", "world body cannot have joints"]),

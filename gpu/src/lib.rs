@@ -77,6 +77,9 @@ pub fn unsupported(m: &Model) -> Option<String> {
             m.opt.integrator
         ));
     }
+    if m.neq > 0 {
+        return Some(format!("{} equality constraint(s) (they run on the CPU simulator only)", m.neq));
+    }
     if m.ntendon > 0 {
         return Some(format!("{} tendon(s) (tendons run on the CPU simulator only)", m.ntendon));
     }

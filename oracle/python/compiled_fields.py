@@ -26,6 +26,7 @@ FIELDS = [
     "tendon_adr", "tendon_num", "wrap_type", "wrap_objid", "wrap_prm", "tendon_limited", "tendon_range", "tendon_margin",
     "tendon_stiffness", "tendon_damping", "tendon_frictionloss", "tendon_lengthspring", "tendon_length0",
     "tendon_solref_lim", "tendon_solimp_lim", "tendon_solref_fri", "tendon_solimp_fri", "tendon_invweight0",
+    "eq_type", "eq_obj1id", "eq_obj2id", "eq_active0", "eq_solref", "eq_solimp", "eq_data",
 ]
 
 OPTION_FIELDS = ["timestep", "gravity", "wind", "magnetic", "density", "viscosity", "impratio", "tolerance",

@@ -11,7 +11,7 @@
 
 use std::collections::BTreeMap;
 
-use mxt_compiler::scene::JointType;
+use mxt_compiler::scene::{EqualityKind, JointType};
 use mxt_sim::rng::Rng;
 use mxt_sim::Data;
 use mxt_sim::Model;
@@ -242,6 +242,22 @@ pub fn compare_model(m: &Model, r: &mut dyn Reference) -> Result<Vec<Row>, Strin
         ("tendon_solimp_lim", m.tendon_solimp_lim.clone()),
         ("tendon_solref_fri", m.tendon_solref_fri.clone()),
         ("tendon_solimp_fri", m.tendon_solimp_fri.clone()),
+        (
+            "eq_type",
+            m.eq_type
+                .iter()
+                .map(|t| match t {
+                    EqualityKind::Joint => 2.0,
+                    EqualityKind::Tendon => 3.0,
+                })
+                .collect(),
+        ),
+        ("eq_obj1id", ints(&m.eq_obj1id)),
+        ("eq_obj2id", ints32(&m.eq_obj2id)),
+        ("eq_active0", bools(&m.eq_active0)),
+        ("eq_solref", m.eq_solref.clone()),
+        ("eq_solimp", m.eq_solimp.clone()),
+        ("eq_data", m.eq_data.clone()),
     ];
     let mut names: Vec<&str> = ours.iter().map(|(n, _)| *n).filter(|n| *n != "body_inertia_tensor").collect();
     names.push("body_iquat");

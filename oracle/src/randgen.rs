@@ -428,6 +428,42 @@ impl Gen {
         (tendons, acts)
     }
 
+    /// `<equality>` joint and tendon couplings (from the tendons' stream):
+    /// over the hinges and slides in `self.actuated` and the `ntendons` tendons.
+    fn equalities(&self, rng: &mut Rng, ntendons: usize) -> String {
+        let mut out = String::new();
+        let r = |rng: &mut Rng, lo: f64, hi: f64| (rng.range(lo, hi) * 1e4).round() / 1e4;
+        for e in 0..rng.below(3) {
+            let joint = ntendons == 0 || rng.chance(0.5);
+            let (tag, a1, a2, pool): (&str, &str, &str, Vec<String>) = if joint {
+                ("joint", "joint1", "joint2", self.actuated.clone())
+            } else {
+                ("tendon", "tendon1", "tendon2", (0..ntendons).map(|t| format!("t{t}")).collect())
+            };
+            if pool.len() < 2 {
+                continue;
+            }
+            let i = rng.below(pool.len());
+            let mut attrs = format!(" name=\"eq{e}\" {a1}=\"{}\"", pool[i]);
+            if rng.chance(0.7) {
+                let j = (i + 1 + rng.below(pool.len() - 1)) % pool.len();
+                let _ = write!(attrs, " {a2}=\"{}\"", pool[j]);
+            }
+            if rng.chance(0.6) {
+                let c: Vec<f64> = (0..5).map(|k| if k < 3 || rng.chance(0.3) { r(rng, -0.5, 0.5) } else { 0.0 }).collect();
+                let _ = write!(attrs, " polycoef=\"{}\"", v(&c));
+            }
+            if rng.chance(0.5) {
+                let _ = write!(attrs, " solref=\"{} {}\"", f(r(rng, 0.01, 0.05)), f(r(rng, 0.5, 1.5)));
+            }
+            if rng.chance(0.2) {
+                attrs.push_str(" active=\"false\"");
+            }
+            let _ = writeln!(out, "    <{tag}{attrs}/>");
+        }
+        out
+    }
+
     fn actuators(&mut self) -> String {
         let mut out = String::new();
         let joints = std::mem::take(&mut self.actuated);
@@ -691,9 +727,14 @@ impl Gen {
             let _ = writeln!(out, "    </body>");
         }
         let _ = writeln!(out, "  </worldbody>");
-        let (tendons, tendon_acts) = self.tendons(&mut Rng::new(seed ^ TENDON_STREAM), true);
+        let mut stream = Rng::new(seed ^ TENDON_STREAM);
+        let (tendons, tendon_acts) = self.tendons(&mut stream, true);
         if !tendons.is_empty() {
             let _ = writeln!(out, "  <tendon>\n{tendons}  </tendon>");
+        }
+        let equalities = self.equalities(&mut stream, tendons.matches("<fixed").count());
+        if !equalities.is_empty() {
+            let _ = writeln!(out, "  <equality>\n{equalities}  </equality>");
         }
         let joints = std::mem::take(&mut self.actuated);
         if !joints.is_empty() || !tendon_acts.is_empty() {

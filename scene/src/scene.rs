@@ -35,6 +35,9 @@ pub struct Scene {
     /// Tendons in model order (`<tendon>`; fixed tendons only).
     #[serde(default)]
     pub tendons: Vec<Tendon>,
+    /// Equality constraints in model order (`<equality>`: joint and tendon couplings).
+    #[serde(default)]
+    pub equalities: Vec<Equality>,
     /// Actuators in model order (the action vector order).
     pub actuators: Vec<Actuator>,
     /// `<contact><exclude body1 body2>`: body-name pairs that never collide.
@@ -632,6 +635,51 @@ impl Tendon {
     }
 }
 
+/// What an equality constraint couples (MuJoCo's `mjtEq`, the kinds mxt has).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EqualityKind {
+    /// `<joint joint1 joint2 polycoef>`: hinge or slide coordinates.
+    Joint,
+    /// `<tendon tendon1 tendon2 polycoef>`: tendon lengths.
+    Tendon,
+}
+
+/// One `<equality>` constraint: `x1 - x1_0 = poly(x2 - x2_0)` over joint
+/// coordinates or tendon lengths (`x_0` at qpos0), with
+/// `poly(y) = c0 + c1 y + ... + c4 y^4`; without a second object,
+/// `x1 - x1_0 = c0`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Equality {
+    /// Empty when unnamed.
+    pub name: String,
+    pub kind: EqualityKind,
+    /// The joint or tendon names; `obj2` empty when there is no second.
+    pub obj1: String,
+    pub obj2: String,
+    /// Whether the constraint is on at reset (`active`; `Data::eq_active` switches it).
+    pub active: bool,
+    pub polycoef: [f64; 5],
+    pub solref: [f64; 2],
+    pub solimp: [f64; 5],
+}
+
+impl Equality {
+    /// A joint or tendon equality with MuJoCo's defaults.
+    pub fn new(kind: EqualityKind, obj1: impl Into<String>, obj2: impl Into<String>) -> Self {
+        Self {
+            name: String::new(),
+            kind,
+            obj1: obj1.into(),
+            obj2: obj2.into(),
+            active: true,
+            polycoef: [0.0, 1.0, 0.0, 0.0, 0.0],
+            solref: DEFAULT_SOLREF,
+            solimp: DEFAULT_SOLIMP,
+        }
+    }
+}
+
 /// `<contact><exclude>`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Exclude {
@@ -665,6 +713,7 @@ impl Scene {
             size: SizeSettings::default(),
             bodies: vec![Body::world()],
             tendons: Vec::new(),
+            equalities: Vec::new(),
             actuators: Vec::new(),
             excludes: Vec::new(),
             pairs: Vec::new(),

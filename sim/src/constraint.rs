@@ -2,8 +2,9 @@
 //! `mj_makeConstraint` (with its impedance pass) and `mj_referenceConstraint`.
 //!
 //! - [`fwd_collision`]: contacts into `d.contact` (position stage);
-//! - [`make_constraint`]: the rows into `d.efc`, in MuJoCo's order (friction
-//!   loss of dofs, joint limits, contacts), then [`project_rows`];
+//! - [`make_constraint`]: the rows into `d.efc`, in MuJoCo's order
+//!   (equalities, friction loss of dofs and tendons, joint and tendon
+//!   limits, contacts), then [`project_rows`];
 //! - [`project_rows`]: impedance (`efc_KBIP`), the diagonal approximation
 //!   (`efc_diagApprox`), regularizer `efc_R` and `efc_D = 1 / R`, with
 //!   MuJoCo's special rules for frictional rows and `impratio`;
@@ -19,8 +20,8 @@
 use crate::collision::{CollisionOptions, ContactOverride};
 use crate::data::Data;
 use crate::efc::{ConstraintType, Efc};
-use crate::model::{disable, enable, Model};
-use mxt_scene::scene::{Cone, JointType};
+use crate::model::{disable, enable, Model, NEQDATA};
+use mxt_scene::scene::{Cone, EqualityKind, JointType};
 
 /// MuJoCo's `mjMINVAL`.
 const MINVAL: f64 = 1e-15;
@@ -45,8 +46,8 @@ pub fn contact_rows(condim: u32, cone: Cone) -> usize {
 /// per dof and per tendon, two limit rows per hinge, slide or tendon and
 /// one per ball joint.
 fn structural_rows(m: &Model) -> usize {
-    // A tendon: one friction-loss row and two limit rows.
-    let mut n = m.nv + 3 * m.ntendon;
+    // A tendon: one friction-loss row and two limit rows; an equality: one row.
+    let mut n = m.nv + 3 * m.ntendon + m.neq;
     for j in 0..m.njnt {
         n += match m.jnt_type[j] {
             JointType::Hinge | JointType::Slide => 2,
@@ -58,11 +59,14 @@ fn structural_rows(m: &Model) -> usize {
 }
 
 /// The non-contact rows the model's current fields can produce at most:
-/// one per dof or tendon with friction loss, two per limited hinge, slide
-/// or tendon, one per limited ball joint (the floor of the capped row capacity).
+/// one per equality, one per dof or tendon with friction loss, two per
+/// limited hinge, slide or tendon, one per limited ball joint (the floor of
+/// the capped row capacity).
 pub fn fixed_rows(m: &Model) -> usize {
     let friction = m.dof_frictionloss.iter().chain(&m.tendon_frictionloss).filter(|&&f| f > 0.0).count();
     let tendon_limits = 2 * m.tendon_limited.iter().filter(|&&l| l).count();
+    // Every equality: `Data::eq_active` may switch any of them on.
+    let equalities = m.neq;
     let limits: usize = (0..m.njnt)
         .filter(|&j| m.jnt_limited[j])
         .map(|j| match m.jnt_type[j] {
@@ -71,7 +75,7 @@ pub fn fixed_rows(m: &Model) -> usize {
             JointType::Free => 0,
         })
         .sum();
-    friction + limits + tendon_limits
+    equalities + friction + limits + tendon_limits
 }
 
 /// Most rows one step can produce: a friction-loss row per dof, two limit
@@ -234,7 +238,8 @@ fn fill_row(efc: &mut Efc, r: usize, cols: &[usize], value: impl Fn(usize) -> f6
     efc.efc_J_rownnz[r] = cols.len();
 }
 
-/// The constraint rows (MuJoCo's `mj_makeConstraint`): friction loss of
+/// The constraint rows (MuJoCo's `mj_makeConstraint`): the active
+/// equality constraints (joint and tendon couplings), friction loss of
 /// dofs then of tendons, joint limits (hinge and slide: lower then upper;
 /// ball: the rotation angle) then tendon limits (lower then upper), then
 /// the contacts not in the gap (frictionless for
@@ -251,6 +256,14 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
     }
     if m.disabled(disable::CONSTRAINT) {
         return;
+    }
+
+    if !m.disabled(disable::EQUALITY) {
+        for e in 0..m.neq {
+            if d.eq_active[e] {
+                equality_row(m, &d.qpos, &d.ten_length, &d.ten_J, efc, e);
+            }
+        }
     }
 
     if !m.disabled(disable::FRICTIONLOSS) {
@@ -390,6 +403,73 @@ pub fn make_constraint(m: &Model, d: &mut Data) {
     project_rows(m, d);
 }
 
+/// `poly(y) = c0 + c1 y + ... + c4 y^4` and its derivative.
+fn poly(c: &[f64], y: f64) -> (f64, f64) {
+    let (y2, y3) = (y * y, y * y * y);
+    (c[0] + c[1] * y + c[2] * y2 + c[3] * y3 + c[4] * y3 * y, c[1] + 2.0 * c[2] * y + 3.0 * c[3] * y2 + 4.0 * c[4] * y3)
+}
+
+/// The row of equality constraint `e` (joint or tendon coupling):
+/// `pos = x1 - x1_0 - poly(x2 - x2_0)`, `J = J1 - poly'(x2 - x2_0) J2`
+/// (`pos = x1 - x1_0 - c0`, `J = J1` without a second object).
+fn equality_row(m: &Model, qpos: &[f64], ten_length: &[f64], ten_J: &[f64], efc: &mut Efc, e: usize) {
+    let c = &m.eq_data[NEQDATA * e..NEQDATA * e + 5];
+    let (id1, id2) = (m.eq_obj1id[e], m.eq_obj2id[e]);
+    // Each object: its value relative to qpos0 and its Jacobian row (columns ascending, values).
+    let (x1, x2) = match m.eq_type[e] {
+        EqualityKind::Joint => {
+            let rel = |j: usize| qpos[m.jnt_qposadr[j]] - m.qpos0[m.jnt_qposadr[j]];
+            (rel(id1), (id2 >= 0).then(|| rel(id2 as usize)))
+        }
+        EqualityKind::Tendon => {
+            let rel = |t: usize| ten_length[t] - m.tendon_length0[t];
+            (rel(id1), (id2 >= 0).then(|| rel(id2 as usize)))
+        }
+    };
+    let (pos, slope) = match x2 {
+        Some(y) => {
+            let (p, dp) = poly(c, y);
+            (x1 - p, dp)
+        }
+        None => (x1 - c[0], 0.0),
+    };
+    let Some(r) = push_row(efc, ConstraintType::Equality, e, pos, 0.0, 0.0) else { return };
+    let one = [1.0];
+    let row = |id: usize| -> (&[usize], &[f64]) {
+        match m.eq_type[e] {
+            EqualityKind::Joint => (std::slice::from_ref(&m.jnt_dofadr[id]), &one[..]),
+            EqualityKind::Tendon => {
+                let a = m.ten_J_rowadr[id];
+                (m.tendon_cols(id), &ten_J[a..a + m.ten_J_rownnz[id]])
+            }
+        }
+    };
+    let (c1, v1) = row(id1);
+    let (c2, v2) = if id2 >= 0 { row(id2 as usize) } else { (&[][..], &[][..]) };
+    // Merge the two sparse rows, columns ascending.
+    let (cols, vals) = efc.row_slots_mut(r);
+    let (mut i, mut j, mut n) = (0, 0, 0);
+    while i < c1.len() || j < c2.len() {
+        let take1 = j >= c2.len() || (i < c1.len() && c1[i] <= c2[j]);
+        let take2 = i >= c1.len() || (j < c2.len() && c2[j] <= c1[i]);
+        let col = if take1 { c1[i] } else { c2[j] };
+        let mut v = 0.0;
+        if take1 {
+            v += v1[i];
+            i += 1;
+        }
+        if take2 {
+            v -= slope * v2[j];
+            j += 1;
+        }
+        cols[n] = col;
+        vals[n] = v;
+        n += 1;
+    }
+    efc.efc_J_rownnz[r] = n;
+    efc.ne += 1;
+}
+
 /// Impedance of a row at distance `pos` with margin `margin` under
 /// `solimp` (MuJoCo's sigmoid between dmin and dmax over `width`, with
 /// `midpoint` and `power`), and its derivative with respect to `pos`.
@@ -515,7 +595,17 @@ pub fn project_rows(m: &Model, d: &mut Data) {
                 }
                 i += rows;
             }
-            ConstraintType::Equality => i += 1,
+            ConstraintType::Equality => {
+                let (id1, id2) = (m.eq_obj1id[id], m.eq_obj2id[id]);
+                let weight = |o: usize| match m.eq_type[id] {
+                    EqualityKind::Joint => m.dof_invweight0[m.jnt_dofadr[o]],
+                    EqualityKind::Tendon => m.tendon_invweight0[o],
+                };
+                let diag = weight(id1) + if id2 >= 0 { weight(id2 as usize) } else { 0.0 };
+                let (solref, solimp) = (&m.eq_solref[2 * id..2 * id + 2], &m.eq_solimp[5 * id..5 * id + 5]);
+                set_row(m, efc, i, solref, solimp, diag, true, None);
+                i += 1;
+            }
         }
     }
     for r in 0..efc.nefc {

@@ -48,6 +48,8 @@ pub struct Data {
     pub act: Vec<f64>,
     pub ctrl: Vec<f64>,
     pub qfrc_applied: Vec<f64>,
+    /// Which equality constraints are on (reset from `Model::eq_active0`).
+    pub eq_active: Vec<bool>,
     /// Per body: force (3) then torque (3), in world coordinates, applied at the body's centre of mass.
     pub xfrc_applied: Vec<f64>,
     pub mocap_pos: Vec<f64>,
@@ -199,6 +201,7 @@ impl Data {
             act: Vec::new(),
             ctrl: vec![0.0; nu],
             qfrc_applied: vec![0.0; nv],
+            eq_active: m.eq_active0.clone(),
             xfrc_applied: vec![0.0; 6 * nb],
             mocap_pos: vec![0.0; 3 * m.nmocap],
             mocap_quat: vec![0.0; 4 * m.nmocap],
@@ -281,6 +284,7 @@ impl Data {
         self.act.fill(0.0);
         self.ctrl.fill(0.0);
         self.qfrc_applied.fill(0.0);
+        self.eq_active.copy_from_slice(&m.eq_active0);
         self.xfrc_applied.fill(0.0);
         self.qacc.fill(0.0);
         self.warning_contactfull = WarningStat::default();

@@ -4,7 +4,7 @@
 //! actuator parameter vector, ...).
 
 use mxt_scene::compiled::{self, Compiled};
-use mxt_scene::scene::{self, BiasType, DynType, GainType, GeomType, Integrator, JointType, Scene};
+use mxt_scene::scene::{self, BiasType, DynType, EqualityKind, GainType, GeomType, Integrator, JointType, Scene};
 use mxt_scene::{Error, Result};
 
 /// MuJoCo's disable bits (`mjtDisableBit`), same values.
@@ -244,6 +244,18 @@ pub struct Model {
     /// [`crate::setconst`] can recompute the automatic ones.
     pub tendon_springlength_spec: Vec<f64>,
 
+    /// Equality constraints (MuJoCo's `eq_*`): joint and tendon couplings,
+    /// `eq_obj2id` -1 without a second object; `eq_data` holds the 5
+    /// polynomial coefficients (MuJoCo's 12 numbers per constraint).
+    pub neq: usize,
+    pub eq_type: Vec<EqualityKind>,
+    pub eq_obj1id: Vec<usize>,
+    pub eq_obj2id: Vec<i32>,
+    pub eq_active0: Vec<bool>,
+    pub eq_solref: Vec<f64>,
+    pub eq_solimp: Vec<f64>,
+    pub eq_data: Vec<f64>,
+
     pub actuator_trntype: Vec<TrnType>,
     /// The joint or tendon id of each actuator (per `actuator_trntype`).
     pub actuator_trnid: Vec<usize>,
@@ -306,6 +318,7 @@ pub struct Model {
 }
 
 /// MuJoCo's parameter vector lengths.
+pub const NEQDATA: usize = 12;
 pub const NDYN: usize = 10;
 pub const NGAIN: usize = 10;
 pub const NBIAS: usize = 10;
@@ -357,6 +370,7 @@ impl Model {
         m.geoms_and_sites(scene, c)?;
         m.tree_sparse_layout();
         m.tendons(scene)?;
+        m.equalities(scene)?;
         m.actuators(scene)?;
         m.contact_pairs(scene)?;
         // A model built with contacts off may hold geom pairs mxt has no
@@ -618,6 +632,36 @@ impl Model {
         Ok(())
     }
 
+    /// Equality constraints: objects resolved to joint (hinge, slide) or tendon ids.
+    fn equalities(&mut self, scene: &Scene) -> Result<()> {
+        let m = self;
+        m.neq = scene.equalities.len();
+        for e in &scene.equalities {
+            let ectx = || ctx(scene, &format!("equality '{}'", e.name));
+            let find = |name: &str| -> Result<usize> {
+                let id = match e.kind {
+                    EqualityKind::Joint => m.joint_id(name).filter(|&j| matches!(m.jnt_type[j], JointType::Hinge | JointType::Slide)),
+                    EqualityKind::Tendon => m.names_tendon.iter().position(|n| n == name),
+                };
+                id.ok_or_else(|| Error::invalid(ectx(), format!("no hinge, slide or tendon '{name}' of the equality's kind")))
+            };
+            let id1 = find(&e.obj1)?;
+            let id2 = if e.obj2.is_empty() { -1 } else { find(&e.obj2)? as i32 };
+            m.eq_type.push(e.kind);
+            m.eq_obj1id.push(id1);
+            m.eq_obj2id.push(id2);
+            m.eq_active0.push(e.active);
+            m.eq_solref.extend_from_slice(&e.solref);
+            m.eq_solimp.extend_from_slice(&e.solimp);
+            let mut data = [0.0; NEQDATA];
+            data[..5].copy_from_slice(&e.polycoef);
+            // MuJoCo's default weld torquescale, which it stores for every kind.
+            data[10] = 1.0;
+            m.eq_data.extend_from_slice(&data);
+        }
+        Ok(())
+    }
+
     /// The dofs of tendon `t`'s `ten_J` row, ascending.
     pub fn tendon_cols(&self, t: usize) -> &[usize] {
         &self.ten_J_colind[self.ten_J_rowadr[t]..self.ten_J_rowadr[t] + self.ten_J_rownnz[t]]
@@ -762,13 +806,14 @@ impl Model {
         if self.disabled(disable::CONSTRAINT) {
             return false;
         }
+        let equality = !self.disabled(disable::EQUALITY) && self.neq > 0;
         let limits = !self.disabled(disable::LIMIT) && self.jnt_limited.iter().chain(&self.tendon_limited).any(|&l| l);
         let friction =
             !self.disabled(disable::FRICTIONLOSS) && self.dof_frictionloss.iter().chain(&self.tendon_frictionloss).any(|&f| f > 0.0);
         let contacts = !self.disabled(disable::CONTACT)
             && self.ngeom > 1
             && self.geom_contype.iter().zip(&self.geom_conaffinity).any(|(&t, &a)| t != 0 || a != 0);
-        limits || friction || contacts
+        equality || limits || friction || contacts
     }
 }
 
@@ -890,7 +935,13 @@ impl Model {
             _ => exact_con.min(NCON_FLOOR.max(NCON_PER_GEOM.saturating_mul(self.ngeom))),
         };
         // A tendon's rows span its dofs, which may lie on several chains.
-        let tendon_cols = self.ten_J_rownnz.iter().copied().max().unwrap_or(0);
+        let mut tendon_cols = self.ten_J_rownnz.iter().copied().max().unwrap_or(0);
+        for e in 0..self.neq {
+            if self.eq_type[e] == EqualityKind::Tendon {
+                let nnz = |id: i32| if id >= 0 { self.ten_J_rownnz[id as usize] } else { 0 };
+                tendon_cols = tendon_cols.max(nnz(self.eq_obj1id[e] as i32) + nnz(self.eq_obj2id[e]));
+            }
+        }
         self.efc_row_cap = self.nv.min((2 * self.max_chain_dofs()).max(tendon_cols));
         let exact_rows = crate::constraint::max_rows(self);
         let fixed = crate::constraint::fixed_rows(self);
@@ -1114,6 +1165,7 @@ impl Model {
             "ntendon" => self.ntendon,
             "nwrap" => self.nwrap,
             "nJten" => self.nJten,
+            "neq" => self.neq,
             _ => return None,
         })
     }
@@ -1191,6 +1243,9 @@ model_fields!(
     qpos0: nq x 1,
     qpos_spring: nq x 1,
     wrap_prm: nwrap x 1,
+    eq_solref: neq x 2,
+    eq_solimp: neq x 5,
+    eq_data: neq x 12,
     tendon_range: ntendon x 2,
     tendon_margin: ntendon x 1,
     tendon_stiffness: ntendon x 1,
@@ -1265,6 +1320,8 @@ model_int_fields!(
     ten_J_rownnz: ntendon x 1,
     ten_J_rowadr: ntendon x 1,
     ten_J_colind: nJten x 1,
+    eq_obj1id: neq x 1,
+    eq_obj2id: neq x 1,
     pair_geom1: npair x 1,
     pair_geom2: npair x 1,
     pair_dim: npair x 1,

@@ -17,13 +17,15 @@ use std::path::{Path, PathBuf};
 use roxmltree::Document;
 
 use self::attrs::{El, Tri};
-use self::spec::{apply_actuator, apply_geom, apply_joint, apply_pair, apply_site, apply_tendon, read_orient, ActKind, Class, Orient};
+use self::spec::{
+    apply_actuator, apply_equality, apply_geom, apply_joint, apply_pair, apply_site, apply_tendon, read_orient, ActKind, Class, Orient,
+};
 use super::TASK_TEXT_NAME;
 use crate::compiled;
 use crate::error::{Error, Result};
 use crate::scene::{
-    Body, CompilerSettings, Cone, Exclude, Flags, GeomType, InertiaFromGeom, Inertial, Integrator, Jacobian, Joint, JointType, Quat, Scene,
-    SimOptions, Solver, TendonJoint, TrnType,
+    Body, CompilerSettings, Cone, EqualityKind, Exclude, Flags, GeomType, InertiaFromGeom, Inertial, Integrator, Jacobian, Joint,
+    JointType, Quat, Scene, SimOptions, Solver, TendonJoint, TrnType,
 };
 use crate::task::Task;
 use mxt_math as math;
@@ -186,6 +188,7 @@ struct Names {
     geom: HashSet<String>,
     site: HashSet<String>,
     tendon: HashSet<String>,
+    equality: HashSet<String>,
     actuator: HashSet<String>,
 }
 
@@ -249,10 +252,10 @@ impl<'a> Reader<'a> {
         let top = self.children(root)?;
         for el in &top {
             match el.tag() {
-                "compiler" | "option" | "size" | "default" | "custom" | "worldbody" | "contact" | "tendon" | "actuator" => {}
+                "compiler" | "option" | "size" | "default" | "custom" | "worldbody" | "contact" | "tendon" | "equality" | "actuator" => {}
                 // Rendering, sensing and initial states: no effect on the model's dynamics.
                 "asset" | "visual" | "statistic" | "sensor" | "keyframe" => {}
-                "equality" | "deformable" | "extension" => {
+                "deformable" | "extension" => {
                     if let Some(c) = el.node.children().find(|n| n.is_element()) {
                         let c = El { node: c, ..*el };
                         return Err(c.err(None, format!("<{}> elements are not supported by mxt", el.tag())));
@@ -293,6 +296,9 @@ impl<'a> Reader<'a> {
         }
         for el in of("tendon") {
             self.read_tendons(el)?;
+        }
+        for el in of("equality") {
+            self.read_equalities(el)?;
         }
         for el in of("actuator") {
             self.read_actuators(el)?;
@@ -583,9 +589,10 @@ impl<'a> Reader<'a> {
                 "velocity" => apply_actuator(c, &mut class.act, ActKind::Velocity, false)?,
                 "pair" => apply_pair(c, &mut class.pair, false)?,
                 "tendon" => apply_tendon(c, &mut class.tendon, false)?,
+                "equality" => apply_equality(c, &mut class.equality, false)?,
                 // Defaults of rendering objects, and of objects that are rejected
                 // wherever they are instantiated (so their defaults cannot act).
-                "camera" | "light" | "material" | "mesh" | "texture" | "equality" | "flex" | "skin" => {}
+                "camera" | "light" | "material" | "mesh" | "texture" | "flex" | "skin" => {}
                 t @ ("cylinder" | "muscle" | "adhesion" | "damper" | "intvelocity" | "plugin") => {
                     return Err(c.err(None, format!("<{t}> actuators are not supported by mxt")));
                 }
@@ -1001,6 +1008,56 @@ impl<'a> Reader<'a> {
                 return Err(c.err(None, "a fixed tendon needs at least one <joint>"));
             }
             self.scene.tendons.push(t);
+        }
+        Ok(())
+    }
+
+    /// `<equality>`: joint and tendon couplings; connect, weld and flex
+    /// constraints are refused.
+    fn read_equalities(&mut self, el: El<'a>) -> Result<()> {
+        el.check(&[], &[])?;
+        for c in self.children(el)? {
+            self.count_object(&c)?;
+            let kind = match c.tag() {
+                "joint" => EqualityKind::Joint,
+                "tendon" => EqualityKind::Tendon,
+                t @ ("connect" | "weld" | "flex" | "flexvert" | "flexstrain") => {
+                    return Err(c.err(None, format!("<{t}> equality constraints are not supported by mxt (joint and tendon are)")))
+                }
+                t => return Err(c.err(None, format!("unknown element <{t}> in <equality>"))),
+            };
+            let mut e = self.class(&c, "main")?.equality.clone();
+            e.kind = kind;
+            apply_equality(&c, &mut e, true)?;
+            e.name = c.get("name").unwrap_or_default().to_string();
+            claim(&mut self.names.equality, &e.name, "equality", &c)?;
+            let (a1, a2, known) = match kind {
+                EqualityKind::Joint => ("joint1", "joint2", &self.names.joint),
+                EqualityKind::Tendon => ("tendon1", "tendon2", &self.names.tendon),
+            };
+            let what = &a1[..a1.len() - 1];
+            let obj1 = c.get(a1).ok_or_else(|| c.err(Some(a1), "missing required attribute"))?;
+            let obj2 = c.get(a2).unwrap_or_default();
+            for (attr, name) in [(a1, obj1), (a2, obj2)] {
+                if !name.is_empty() && !known.contains(name) {
+                    return Err(c.err(Some(attr), format!("unknown {what} '{}'", attrs::shown(name))));
+                }
+            }
+            if kind == EqualityKind::Joint {
+                for (attr, name) in [(a1, obj1), (a2, obj2)] {
+                    match self.scene.joints().find(|(_, j)| j.name == name).map(|(_, j)| j.kind) {
+                        None | Some(JointType::Hinge | JointType::Slide) => {}
+                        Some(k) => {
+                            return Err(c.err(
+                                Some(attr),
+                                format!("joint '{}' is {k:?}; joint equalities take hinges and slides", attrs::shown(name)),
+                            ))
+                        }
+                    }
+                }
+            }
+            (e.obj1, e.obj2) = (obj1.to_string(), obj2.to_string());
+            self.scene.equalities.push(e);
         }
         Ok(())
     }

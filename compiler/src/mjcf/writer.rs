@@ -6,8 +6,8 @@ use std::fmt::Write as _;
 
 use super::{fmt_f64, TASK_TEXT_NAME};
 use crate::scene::{
-    Actuator, BiasType, Body, Cone, ContactPair, DynType, Exclude, Flags, GainType, Geom, InertiaFromGeom, Integrator, Jacobian, Joint,
-    JointType, Scene, Site, Solver, Tendon, TrnType,
+    Actuator, BiasType, Body, Cone, ContactPair, DynType, Equality, EqualityKind, Exclude, Flags, GainType, Geom, InertiaFromGeom,
+    Integrator, Jacobian, Joint, JointType, Scene, Site, Solver, Tendon, TrnType,
 };
 
 /// One element's opening tag under construction.
@@ -131,6 +131,13 @@ pub(super) fn write(scene: &Scene) -> String {
             write_tendon(t, &mut out);
         }
         close(&mut out, 1, "tendon");
+    }
+    if !scene.equalities.is_empty() {
+        line(&mut out, 1, "<equality>");
+        for e in &scene.equalities {
+            write_equality(e, &mut out);
+        }
+        close(&mut out, 1, "equality");
     }
     if !scene.actuators.is_empty() {
         line(&mut out, 1, "<actuator>");
@@ -448,6 +455,18 @@ fn write_tendon(t: &Tendon, out: &mut String) {
         Tag::new("joint").attr("joint", &j.joint).num("coef", j.coef).empty(out, 3);
     }
     close(out, 2, "fixed");
+}
+
+fn write_equality(e: &Equality, out: &mut String) {
+    let (tag, a1, a2) = match e.kind {
+        EqualityKind::Joint => ("joint", "joint1", "joint2"),
+        EqualityKind::Tendon => ("tendon", "tendon1", "tendon2"),
+    };
+    let mut t = Tag::new(tag).name(&e.name).attr(a1, &e.obj1);
+    if !e.obj2.is_empty() {
+        t = t.attr(a2, &e.obj2);
+    }
+    t.bool("active", e.active).vec("polycoef", &e.polycoef).vec("solref", &e.solref).vec("solimp", &e.solimp).empty(out, 2);
 }
 
 fn write_actuator(a: &Actuator, out: &mut String) {

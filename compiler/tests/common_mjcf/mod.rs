@@ -28,8 +28,8 @@ pub fn unimal_fixtures() -> Vec<PathBuf> {
 }
 
 /// dm_control suite models that use only what mxt reads (no spatial
-/// tendons, equality constraints, meshes or height fields).
-pub const SUITE_MODELS: [&str; 13] = [
+/// tendons, connect or weld constraints, meshes or height fields).
+pub const SUITE_MODELS: [&str; 15] = [
     "acrobot",
     "cartpole",
     "cheetah",
@@ -38,9 +38,11 @@ pub const SUITE_MODELS: [&str; 13] = [
     "humanoid",
     "humanoid_CMU",
     "lqr",
+    "manipulator",
     "pendulum",
     "point_mass",
     "reacher",
+    "stacker",
     "swimmer",
     "walker",
 ];

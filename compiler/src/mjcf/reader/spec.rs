@@ -6,8 +6,8 @@
 use super::attrs::{El, Tri};
 use crate::error::Result;
 use crate::scene::{
-    Actuator, BiasType, ContactPair, DynType, GainType, Geom, GeomType, Joint, JointType, Quat, Site, Tendon, Vec3, DEFAULT_SOLIMP,
-    DEFAULT_SOLREF, QUAT_IDENTITY,
+    Actuator, BiasType, ContactPair, DynType, Equality, EqualityKind, GainType, Geom, GeomType, Joint, JointType, Quat, Site, Tendon, Vec3,
+    DEFAULT_SOLIMP, DEFAULT_SOLREF, QUAT_IDENTITY,
 };
 
 /// An orientation as written; resolved to a quaternion once `compiler angle`
@@ -78,6 +78,7 @@ pub(super) struct TendonSpec {
 pub(super) struct Class {
     pub joint: JointSpec,
     pub tendon: TendonSpec,
+    pub equality: Equality,
     pub geom: GeomSpec,
     pub site: SiteSpec,
     pub act: ActSpec,
@@ -92,6 +93,7 @@ impl Class {
         Class {
             joint: JointSpec { j: Joint::new("", JointType::Hinge), limited: Tri::Auto },
             tendon: TendonSpec { t: Tendon::new(""), limited: Tri::Auto },
+            equality: Equality::new(EqualityKind::Joint, "", ""),
             geom: GeomSpec { g: geom, orient: Orient::Quat(QUAT_IDENTITY) },
             site: SiteSpec { s: Site::new(""), orient: Orient::Quat(QUAT_IDENTITY) },
             act: ActSpec { a: Actuator::motor("", "", 1.0), ctrllimited: Tri::Auto, forcelimited: Tri::Auto, actlimited: Tri::Auto },
@@ -308,6 +310,27 @@ pub(super) fn apply_tendon(el: &El, spec: &mut TendonSpec, instance: bool) -> Re
             return Err(el.err(Some("springyield"), "plastic tendon springs (springyield) are not supported"));
         }
     }
+    Ok(())
+}
+
+/// A `<default><equality>` (active, solref, solimp) or a `<joint>`/`<tendon>`
+/// equality's own attributes (with `instance`: its objects and polycoef).
+pub(super) fn apply_equality(el: &El, e: &mut Equality, instance: bool) -> Result<()> {
+    let mut known = instance_attrs(instance, &["active", "solref", "solimp"]);
+    if instance {
+        known.push("polycoef");
+        known.extend_from_slice(match e.kind {
+            EqualityKind::Joint => &["joint1", "joint2"],
+            EqualityKind::Tendon => &["tendon1", "tendon2"],
+        });
+    }
+    el.check(&known, &[])?;
+    if let Some(a) = el.bool("active")? {
+        e.active = a;
+    }
+    el.partial("solref", &mut e.solref)?;
+    el.partial("solimp", &mut e.solimp)?;
+    el.partial("polycoef", &mut e.polycoef)?;
     Ok(())
 }
 
