@@ -136,9 +136,20 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 enum Sink {
-    Gif { encoder: Option<gif::Encoder<BufWriter<File>>>, tmp: PathBuf },
-    Mp4 { child: Option<Child>, tmp: PathBuf },
-    Png { written: usize },
+    /// `canvas`: per pixel, the colour last written (what a viewer shows
+    /// before quantization).
+    Gif {
+        encoder: Option<gif::Encoder<BufWriter<File>>>,
+        tmp: PathBuf,
+        canvas: Vec<u8>,
+    },
+    Mp4 {
+        child: Option<Child>,
+        tmp: PathBuf,
+    },
+    Png {
+        written: usize,
+    },
 }
 
 /// Frames streamed to an [`Output`]: [`FrameSink::push`] each, then
@@ -172,7 +183,7 @@ impl FrameSink {
         let sink = match &output {
             Output::Gif(p) => {
                 create_parent(p)?;
-                Sink::Gif { encoder: None, tmp: temp_beside(p) }
+                Sink::Gif { encoder: None, tmp: temp_beside(p), canvas: Vec::new() }
             }
             Output::Mp4(p) => {
                 let found = Command::new("ffmpeg").arg("-version").stdout(Stdio::null()).stderr(Stdio::null()).status();
@@ -198,7 +209,7 @@ impl FrameSink {
         }
         let k = self.frames;
         match &mut self.sink {
-            Sink::Gif { encoder, tmp } => {
+            Sink::Gif { encoder, tmp, canvas } => {
                 let gif_err = |e: gif::EncodingError| RenderError::Encode(format!("GIF: {e}"));
                 if encoder.is_none() {
                     let (gw, gh) = (u16::try_from(w), u16::try_from(h));
@@ -210,7 +221,7 @@ impl FrameSink {
                     enc.set_repeat(gif::Repeat::Infinite).map_err(gif_err)?;
                     *encoder = Some(enc);
                 }
-                let mut frame = gif::Frame::from_rgb_speed(w as u16, h as u16, &img.rgb, 10);
+                let mut frame = gif_frame(canvas, img);
                 // GIF delays are whole centiseconds: hand them out so the total stays on the clock.
                 let end = ((k + 1) as f64 * 100.0 / self.fps).round() as u64;
                 frame.delay = (end - self.gif_time).clamp(1, u64::from(u16::MAX)) as u16;
@@ -248,7 +259,7 @@ impl FrameSink {
             return Err(RenderError::Invalid("no frames to write".into()));
         }
         let files = match &mut self.sink {
-            Sink::Gif { encoder, tmp } => {
+            Sink::Gif { encoder, tmp, .. } => {
                 let enc = encoder.take().ok_or_else(|| RenderError::Encode("GIF: no encoder".into()))?;
                 let mut w = enc.into_inner().map_err(|e| RenderError::Encode(format!("GIF: {e}")))?;
                 w.flush().map_err(|e| io_err(tmp, e))?;
@@ -285,7 +296,7 @@ impl FrameSink {
 impl Drop for FrameSink {
     fn drop(&mut self) {
         match &mut self.sink {
-            Sink::Gif { encoder, tmp } => {
+            Sink::Gif { encoder, tmp, .. } => {
                 if encoder.take().is_some() {
                     let _ = std::fs::remove_file(&*tmp);
                 }
@@ -300,6 +311,32 @@ impl Drop for FrameSink {
             Sink::Png { .. } => {}
         }
     }
+}
+
+/// A pixel within this many levels (every channel) of what the viewer
+/// already shows is left as it is: a transparent pixel over the previous
+/// frame, which compresses to almost nothing (the sky, a still body).
+const GIF_KEEP: u8 = 3;
+
+/// The GIF frame of `img` over `canvas` (updated to what it shows after).
+fn gif_frame(canvas: &mut Vec<u8>, img: &Image) -> gif::Frame<'static> {
+    let first = canvas.len() != img.rgb.len();
+    if first {
+        canvas.clone_from(&img.rgb);
+    }
+    let mut rgba = Vec::with_capacity(img.rgb.len() / 3 * 4);
+    for (px, shown) in img.rgb.chunks_exact(3).zip(canvas.chunks_exact_mut(3)) {
+        let keep = !first && px.iter().zip(shown.iter()).all(|(a, b)| a.abs_diff(*b) <= GIF_KEEP);
+        if keep {
+            rgba.extend_from_slice(&[0, 0, 0, 0]);
+        } else {
+            shown.copy_from_slice(px);
+            rgba.extend_from_slice(&[px[0], px[1], px[2], 0xFF]);
+        }
+    }
+    let mut frame = gif::Frame::from_rgba_speed(img.width as u16, img.height as u16, &mut rgba, 10);
+    frame.dispose = gif::DisposalMethod::Keep;
+    frame
 }
 
 fn file_name(p: &Path) -> String {
@@ -346,6 +383,32 @@ mod tests {
         for bad in ["clip.avi", "", "f_%04d.gif", "f_%04s.png", "f_%d_%d.png", "noext"] {
             assert!(matches!(Output::parse(Path::new(bad)), Err(RenderError::Invalid(_))), "{bad}");
         }
+    }
+
+    /// Pixels a viewer already shows cost (almost) nothing in later GIF frames.
+    #[test]
+    fn unchanged_gif_pixels_are_left_transparent() {
+        let dir = tmp_dir("gif-keep");
+        let size = |frames: &[Image]| {
+            let path = dir.join(format!("{}.gif", frames.len()));
+            let mut sink = FrameSink::create(Output::Gif(path.clone()), 10.0).unwrap();
+            for f in frames {
+                sink.push(f).unwrap();
+            }
+            sink.finish().unwrap().bytes
+        };
+        let a = image(64, 48, 0);
+        let one = size(std::slice::from_ref(&a));
+        let same = size(&[a.clone(), a.clone(), a.clone(), a.clone()]);
+        assert!(same < one + 3 * one / 10, "4 identical frames: {same} bytes, one: {one}");
+        let mut canvas = Vec::new();
+        let first = gif_frame(&mut canvas, &a);
+        assert!(first.transparent.is_none());
+        let mut b = a.clone();
+        b.rgb[0] = b.rgb[0].wrapping_add(100);
+        let second = gif_frame(&mut canvas, &b);
+        assert!(second.transparent.is_some() && canvas == b.rgb);
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]

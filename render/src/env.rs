@@ -57,12 +57,16 @@ impl Clip {
             return Err(invalid(format!("control step {control_dt} s: must be positive")));
         }
         let rate = 1.0 / control_dt;
+        // For messages: 1 / 0.05 prints as 20, not 19.999999999999996.
+        let shown = |v: f64| (v * 1e6).round() / 1e6;
         let stride = match fps {
             None => 1,
             Some(f) if !(f.is_finite() && f > 0.0) => return Err(invalid(format!("{f} frames per second: must be positive"))),
             Some(f) if f > rate * (1.0 + 1e-9) => {
                 return Err(invalid(format!(
-                    "{f} frames per second: frames are drawn at control steps ({control_dt} s), so at most {rate} per second"
+                    "{f} frames per second: frames are drawn at control steps ({} s), so at most {} per second",
+                    shown(control_dt),
+                    shown(rate)
                 )))
             }
             Some(f) => (rate / f).round().max(1.0) as usize,

@@ -495,7 +495,7 @@ impl Renderer {
             }
         }
         let l = normalize(LIGHT_DIR);
-        let fog_start = (6.0 * self.distance).max(15.0) as f32;
+        let fog_start = (3.0 * self.distance).max(6.0) as f32;
         gpu::Globals {
             view_proj: cols,
             light_dir: [l[0] as f32, l[1] as f32, l[2] as f32, 0.0],
