@@ -43,6 +43,8 @@ enum Command {
     TrainExpert(Box<cmd::train_expert::Args>),
     /// Run episodes under a policy and record them to an MCAP file (Foxglove, datasets).
     Rollout(Box<cmd::rollout::Args>),
+    /// Draw an environment under a policy (or a recorded rollout) into a GIF, MP4 or PNG frames, headless.
+    Render(Box<cmd::render::Args>),
     /// Evaluate a policy on a division: normalized final distance and success rate per environment.
     Eval(cmd::eval::Args),
     /// Redraw the chart of training run directories from their CSV (learning.png, loss.png).
@@ -83,6 +85,7 @@ fn main() -> ExitCode {
         Command::TrainBc(args) => cmd::train_bc::run(*args),
         Command::TrainExpert(args) => cmd::train_expert::run(*args),
         Command::Rollout(args) => cmd::rollout::run(*args),
+        Command::Render(args) => cmd::render::run(*args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Plot(args) => cmd::plot::run(args),
         Command::Collect(args) => cmd::collect::run(*args),

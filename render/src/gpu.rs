@@ -113,11 +113,12 @@ impl Gpu {
                 v.push(e.to_string());
             }
         }));
-        let samples = [COLOR_FORMAT, DEPTH_FORMAT]
-            .iter()
-            .all(|f| adapter.get_texture_format_features(*f).flags.sample_count_supported(MSAA))
-            .then_some(MSAA)
-            .unwrap_or(1);
+        let samples =
+            if [COLOR_FORMAT, DEPTH_FORMAT].iter().all(|f| adapter.get_texture_format_features(*f).flags.sample_count_supported(MSAA)) {
+                MSAA
+            } else {
+                1
+            };
 
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("mxt-render shader"),

@@ -328,6 +328,11 @@ impl Image {
     }
 }
 
+/// A translucent thing to draw after the opaque ones: its distance to the
+/// eye, frame (position, rotation and scale), the geom (`None`: a marker)
+/// and colour.
+type Translucent = (f64, Vec3, [f64; 9], Option<usize>, [f32; 4]);
+
 /// Light and camera constants of the shader.
 const LIGHT_DIR: Vec3 = [-0.35, 0.45, -1.0];
 const AMBIENT: f32 = 0.38;
@@ -423,8 +428,7 @@ impl Renderer {
         }
         self.verts.clear();
         self.indices.clear();
-        // Translucent geoms (`Some(g)`) and markers (`None`) with their frames.
-        let mut translucent: Vec<(f64, Vec3, [f64; 9], Option<usize>, [f32; 4])> = Vec::new();
+        let mut translucent: Vec<Translucent> = Vec::new();
         let target = self.target(view);
         let eye = self.eye(target);
         for g in 0..n {

@@ -178,7 +178,7 @@ mod tests {
     fn meshes_are_well_formed_and_sized() {
         for (kind, size) in all_kinds() {
             let m = Mesh::of_geom(kind, size);
-            assert!(!m.indices.is_empty() && m.indices.len() % 3 == 0, "{kind:?}");
+            assert!(!m.indices.is_empty() && m.indices.len().is_multiple_of(3), "{kind:?}");
             assert!(m.indices.iter().all(|&i| (i as usize) < m.positions.len()), "{kind:?}");
             assert!(m.normals.iter().all(|n| (norm(*n) - 1.0).abs() < 1e-9), "{kind:?}");
             let max = |k: usize| m.positions.iter().map(|p| p[k]).fold(f64::MIN, f64::max);
@@ -189,8 +189,8 @@ mod tests {
                 GeomType::Capsule => [size[0], size[0], size[0] + size[1]],
                 GeomType::Cylinder => [size[0], size[0], size[1]],
             };
-            for k in 0..3 {
-                assert!((max(k) - want[k]).abs() < 1e-9, "{kind:?} axis {k}: {} vs {}", max(k), want[k]);
+            for (k, w) in want.iter().enumerate() {
+                assert!((max(k) - w).abs() < 1e-9, "{kind:?} axis {k}: {} vs {w}", max(k));
             }
         }
     }

@@ -15,6 +15,7 @@ pub mod plot;
 pub mod policy_bench;
 pub mod policy_parity;
 pub mod ppo_bench;
+pub mod render;
 pub mod rollout;
 pub mod sim;
 pub mod step;
