@@ -49,6 +49,7 @@ __all__ = [
     "parity",
     "evaluate",
     "rollout",
+    "render",
     "load_dataset",
     "resolve_names",
     "ParityTable",
@@ -207,6 +208,56 @@ def rollout(
         names, os.fspath(out), policy_fn, episodes, seed, obs, history, episode_length, obs_encoding
     )
     return {"path": Path(path), "steps": steps, "successes": successes, "diverged": diverged}
+
+
+def render(
+    name: str,
+    policy_fn: Policy | str | None = None,
+    seconds: float = 4.0,
+    *,
+    width: int = 320,
+    height: int = 240,
+    fps: float | None = None,
+    seed: int = 0,
+    camera: str = "track",
+    distance: float | None = None,
+    azimuth: float = 135.0,
+    elevation: float = -25.0,
+    obs: str = "mtg_v2",
+    history: int = 1,
+    episode_length: int | None = None,
+) -> np.ndarray:
+    """``seconds`` of environment ``name`` under a policy, drawn as ``mxt
+    render`` draws it (docs/render.md): a ``(frames, height, width, 3)``
+    uint8 array, the start state first, then one frame per control step (or
+    at ``fps``, at most the control rate). Episode k starts from
+    ``episode_seed(seed, 0, k)``; an ended episode is followed by the next.
+
+    ``policy_fn`` is ``policy_fn(obs, info)`` as in :func:`evaluate`,
+    ``None`` or ``"zero"`` (zero actions), or ``"random"`` (uniform in each
+    actuator's ctrlrange, [-1, 1] where unlimited, from numpy's generator of
+    ``seed``: not the stream of ``mxt render --policy random``). The camera
+    tracks the agent (``camera="track"``) or looks where it starts
+    (``"fixed"``). Without a Vulkan device it raises :class:`NoDeviceError`."""
+    if isinstance(policy_fn, str):
+        if policy_fn == "zero":
+            policy_fn = None
+        elif policy_fn == "random":
+            rng = np.random.default_rng(seed)
+
+            def random(obs: np.ndarray, info: EnvInfo) -> np.ndarray:
+                low = np.where(np.isfinite(info.ctrl_low), info.ctrl_low, -1.0)
+                high = np.where(np.isfinite(info.ctrl_high), info.ctrl_high, 1.0)
+                return rng.uniform(low, high)
+
+            policy_fn = random
+        else:
+            raise ValueError(f"policy_fn={policy_fn!r}: a callable, None, 'zero' or 'random'")
+    resolve_names(name)
+    return _mxt.render(
+        name, policy_fn, float(seconds), int(width), int(height), fps, int(seed), camera, distance,
+        float(azimuth), float(elevation), obs, int(history), episode_length,
+    )
 
 
 def load_dataset(path: PathLike) -> builtins.list[dict[str, Any]]:

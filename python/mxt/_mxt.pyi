@@ -52,6 +52,22 @@ def rollout(
     episode_length: Optional[int] = None,
     obs_encoding: str = "base64",
 ) -> tuple[str, int, int, int]: ...
+def render(
+    name: str,
+    policy: Optional[Callable[..., Any]] = None,
+    seconds: float = 4.0,
+    width: int = 320,
+    height: int = 240,
+    fps: Optional[float] = None,
+    seed: int = 0,
+    camera: str = "track",
+    distance: Optional[float] = None,
+    azimuth: float = 135.0,
+    elevation: float = -25.0,
+    obs: str = "mtg_v2",
+    history: int = 1,
+    episode_length: Optional[int] = None,
+) -> U8: ...
 def read_rollout(path: str | os.PathLike[str]) -> tuple[dict[str, Any], list[dict[str, Any]]]: ...
 def obs_config_name(obs: str) -> str: ...
 def bench_envs(batch: int = 64, steps: int = 200, num_threads: Optional[int] = None, obs: str = "mtg_v2") -> tuple[float, float, int, float]: ...
@@ -60,6 +76,7 @@ def bench_mix(batch: int) -> list[str]: ...
 F64 = npt.NDArray[np.float64]
 F32 = npt.NDArray[np.float32]
 Bools = npt.NDArray[np.bool_]
+U8 = npt.NDArray[np.uint8]
 
 class Model:
     @staticmethod
@@ -151,6 +168,15 @@ class Env:
     def reset(self, seed: int) -> F32: ...
     def step(self, action: F64) -> tuple[F32, float, bool, bool, bool, Optional[str]]: ...
     def step_rows(self, per_row: F64) -> tuple[F32, float, bool, bool, bool, Optional[str]]: ...
+    def render(
+        self,
+        width: int = 320,
+        height: int = 240,
+        camera: str = "track",
+        distance: Optional[float] = None,
+        azimuth: float = 135.0,
+        elevation: float = -25.0,
+    ) -> U8: ...
     @property
     def info(self) -> EnvInfo: ...
     @property

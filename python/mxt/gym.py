@@ -28,18 +28,20 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import _mxt, resolve_names
 
-__all__ = ["MxtEnv", "MxtVectorEnv", "make", "make_vec", "RENDER_ERROR"]
+__all__ = ["MxtEnv", "MxtVectorEnv", "make", "make_vec", "RENDER_MODES", "VEC_RENDER_ERROR"]
 
-RENDER_ERROR = (
-    "mxt has no renderer yet: render_mode={mode!r} needs an offscreen renderer, which is a later item of "
-    "issue 21 and not built in. Record episodes with mxt.rollout(...) and view the MCAP file in Foxglove, "
-    "or load mxt.compile(name)['mjcf'] in MuJoCo and render it there."
+#: The render modes of :class:`MxtEnv`: frames as ``(height, width, 3)`` uint8 arrays.
+RENDER_MODES = ["rgb_array"]
+
+VEC_RENDER_ERROR = (
+    "MxtVectorEnv does not render (render_mode={mode!r}): draw single environments with "
+    "mxt.gym.make(name, render_mode='rgb_array') or mxt.render(name, ...)"
 )
 
 
-def _no_render(render_mode: str | None) -> None:
-    if render_mode is not None:
-        raise NotImplementedError(RENDER_ERROR.format(mode=render_mode))
+def _check_render_mode(render_mode: str | None) -> None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode={render_mode!r}: mxt renders {RENDER_MODES} (or None)")
 
 
 def _bounds(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -57,7 +59,7 @@ class MxtEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     ``instability`` (a message) when the simulation diverged, which ends the
     episode as truncated."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": RENDER_MODES}
 
     def __init__(
         self,
@@ -67,14 +69,18 @@ class MxtEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         history: int = 1,
         episode_length: int | None = None,
         render_mode: str | None = None,
+        render_width: int = 320,
+        render_height: int = 240,
+        camera: str = "track",
     ) -> None:
-        _no_render(render_mode)
+        _check_render_mode(render_mode)
         self._env = _mxt.Env(name, obs, history, episode_length)
         self.env_info: _mxt.EnvInfo = self._env.info
         info = self.env_info
         self.name = name
-        self.render_mode = None
-        self.metadata = {"render_modes": [], "render_fps": 1.0 / info.control_dt}
+        self.render_mode = render_mode
+        self._render_args = (int(render_width), int(render_height), camera)
+        self.metadata = {"render_modes": list(RENDER_MODES), "render_fps": 1.0 / info.control_dt}
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(info.rows, info.cols), dtype=np.float32)
         low, high = _bounds(info.ctrl_low, info.ctrl_high)
         self.action_space = spaces.Box(low, high, dtype=np.float32)
@@ -104,8 +110,16 @@ class MxtEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             info["instability"] = bad
         return obs, float(reward), bool(terminated), bool(truncated), info
 
-    def render(self) -> None:
-        raise NotImplementedError(RENDER_ERROR.format(mode="rgb_array"))
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """The current state as a ``(height, width, 3)`` uint8 array
+        (``render_mode="rgb_array"``); None, with a warning, without a render mode."""
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                f"{self.name}: render() without a render mode; make the environment with render_mode='rgb_array'"
+            )
+            return None
+        width, height, camera = self._render_args
+        return self._env.render(width, height, camera)
 
     def __repr__(self) -> str:
         return f"<MxtEnv {self.name}>"
@@ -145,7 +159,8 @@ class MxtVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         action: str = "ctrl",
         render_mode: str | None = None,
     ) -> None:
-        _no_render(render_mode)
+        if render_mode is not None:
+            raise NotImplementedError(VEC_RENDER_ERROR.format(mode=render_mode))
         if action not in ("ctrl", "rows"):
             raise ValueError(f"action={action!r}: use 'ctrl' (ctrl order, padded) or 'rows' (one value per observation row)")
         self._venv = _mxt.VecEnv(list(names), obs, history, seed, sim, gpu_runtime, num_threads, episode_length)
@@ -249,7 +264,7 @@ class MxtVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return self._venv.warnings
 
     def render(self) -> None:
-        raise NotImplementedError(RENDER_ERROR.format(mode="rgb_array"))
+        raise NotImplementedError(VEC_RENDER_ERROR.format(mode="rgb_array"))
 
     def close_extras(self, **kwargs: Any) -> None:
         self._venv = None  # type: ignore[assignment]
@@ -266,11 +281,24 @@ def make(
     history: int = 1,
     episode_length: int | None = None,
     render_mode: str | None = None,
+    render_width: int = 320,
+    render_height: int = 240,
+    camera: str = "track",
 ) -> MxtEnv:
     """The ``gymnasium.Env`` of catalogue environment ``name`` (``mxt.list()``),
     observed with MTG layout ``obs`` (``mtg_v2`` = ``mtg_v2_base_m``, the
-    paper's; ``mtg_v1``; or any layout name of docs/mtg.md)."""
-    return MxtEnv(name, obs, history=history, episode_length=episode_length, render_mode=render_mode)
+    paper's; ``mtg_v1``; or any layout name of docs/mtg.md).
+    ``render_mode="rgb_array"`` makes :meth:`MxtEnv.render` return frames."""
+    return MxtEnv(
+        name,
+        obs,
+        history=history,
+        episode_length=episode_length,
+        render_mode=render_mode,
+        render_width=render_width,
+        render_height=render_height,
+        camera=camera,
+    )
 
 
 def make_vec(

@@ -15,8 +15,10 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::MutexExt;
 
+use crate::render::{options as render_options, EnvRenderer};
 use crate::sim::PyModel;
 use crate::util::{copy1, copy_nd, flat_exact, guard, mxt_err, NoDeviceError, OrRaise};
+use mxt_render::Appearance;
 
 /// The observation config a short name stands for: `mtg_v2` and `mtg_v1`
 /// are the paper's default layouts (`mtg_v2_base_m`, `mtg_v1_base_m`); any
@@ -125,6 +127,8 @@ pub struct PyEnv {
     env: Env,
     info: Py<PyEnvInfo>,
     scratch: Vec<f32>,
+    /// Geom colours, and the device (opened at the first `render` call).
+    renderer: EnvRenderer,
 }
 
 /// A step as Python receives it: (obs, reward, terminated, truncated, success, instability message).
@@ -156,7 +160,7 @@ impl PyEnv {
                 env.set_episode_length(n);
             }
             let info = Py::new(py, PyEnvInfo::of(&env))?;
-            Ok(PyEnv { env, info, scratch: Vec::new() })
+            Ok(PyEnv { env, info, scratch: Vec::new(), renderer: EnvRenderer::new(Appearance::of_scene(&scene)) })
         })
     }
 
@@ -185,6 +189,29 @@ impl PyEnv {
             let env = &mut self.env;
             let step = py.detach(|| env.step_rows(&r)).or_raise()?;
             self.step_tuple(py, step)
+        })
+    }
+
+    /// The current state drawn as `mxt render` draws it: `(height, width, 3)`
+    /// uint8, the camera tracking the agent (`camera="track"`) or fixed where
+    /// it starts (`"fixed"`), at `distance` metres (default: from the agent's
+    /// size), `azimuth` and `elevation` degrees. Raises `mxt.NoDeviceError`
+    /// without a Vulkan device.
+    #[pyo3(signature = (width=320, height=240, camera="track", distance=None, azimuth=135.0, elevation=-25.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn render<'py>(
+        &mut self,
+        py: Python<'py>,
+        width: u32,
+        height: u32,
+        camera: &str,
+        distance: Option<f64>,
+        azimuth: f64,
+        elevation: f64,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        guard(|| {
+            let opts = render_options(width, height, camera, distance, azimuth, elevation)?;
+            self.renderer.frame(py, &self.env, opts)
         })
     }
 

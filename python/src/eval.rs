@@ -31,7 +31,7 @@ fn as_f64<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyA
 }
 
 /// Builds the environments of `names` as the CLI's `mxt eval` and `mxt rollout` do.
-fn build_envs(names: &[String], obs: &str, history: usize, episode_length: Option<u32>) -> PyResult<Vec<Env>> {
+pub(crate) fn build_envs(names: &[String], obs: &str, history: usize, episode_length: Option<u32>) -> PyResult<Vec<Env>> {
     if let Some(0) = episode_length {
         return Err(PyValueError::new_err("episode_length must be at least 1"));
     }
@@ -51,18 +51,24 @@ fn build_envs(names: &[String], obs: &str, history: usize, episode_length: Optio
 
 /// Where a Python policy's exception waits while the Rust side unwinds its run.
 #[derive(Default)]
-struct Raised(Option<PyErr>);
+pub(crate) struct Raised(pub(crate) Option<PyErr>);
 
 impl Raised {
     /// Keeps `e` and gives the Rust side an error that stops the run.
-    fn keep(&mut self, e: PyErr) -> Error {
+    pub(crate) fn keep(&mut self, e: PyErr) -> Error {
         self.0 = Some(e);
         Error::invalid("python policy", "raised an exception")
     }
 }
 
 /// One environment's action from `policy(obs, info)`.
-fn call_one(py: Python<'_>, policy: &Bound<'_, PyAny>, env: &Env, info: &Py<PyEnvInfo>, buf: &mut Vec<f32>) -> PyResult<Vec<f64>> {
+pub(crate) fn call_one(
+    py: Python<'_>,
+    policy: &Bound<'_, PyAny>,
+    env: &Env,
+    info: &Py<PyEnvInfo>,
+    buf: &mut Vec<f32>,
+) -> PyResult<Vec<f64>> {
     env.obs_f32_into(buf);
     let obs = copy_nd(py, buf, &[env.rows(), env.row_width()])?;
     let out = policy.call1((obs, info.clone_ref(py)))?;

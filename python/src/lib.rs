@@ -8,6 +8,7 @@ mod dataset;
 mod env;
 mod eval;
 mod parity;
+mod render;
 mod sim;
 mod util;
 
@@ -69,6 +70,7 @@ fn _mxt(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(parity::parity, m)?)?;
     m.add_function(wrap_pyfunction!(eval::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(eval::rollout, m)?)?;
+    m.add_function(wrap_pyfunction!(render::render, m)?)?;
     m.add_function(wrap_pyfunction!(dataset::read_rollout, m)?)?;
     m.add_function(wrap_pyfunction!(env::obs_config_name, m)?)?;
     m.add_function(wrap_pyfunction!(bench_envs, m)?)?;

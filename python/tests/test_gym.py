@@ -64,9 +64,9 @@ def test_bad_input_raises():
         env.step(np.zeros(3))
     with pytest.raises(mxt.MxtError, match=r"action\[1\] is NaN"):
         env.step(np.array([0, np.nan, 0, 0, 0, 0, 0, 0]))
-    with pytest.raises(NotImplementedError, match="no renderer"):
-        mxt.gym.make("ant_reach_4", render_mode="rgb_array")
-    with pytest.raises(NotImplementedError, match="no renderer"):
+    with pytest.raises(ValueError, match="render_mode='human'"):
+        mxt.gym.make("ant_reach_4", render_mode="human")
+    with pytest.raises(NotImplementedError, match="does not render"):
         mxt.gym.make_vec("ant_reach_4", 2, render_mode="rgb_array")
 
 
