@@ -7,22 +7,9 @@ use std::process::Command;
 
 use mxt_render::Image;
 
-fn mxt() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_mxt"))
-}
+mod common;
 
-fn tmp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mxt-render-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run_ok(cmd: &mut Command) -> String {
-    let o = cmd.output().unwrap();
-    assert!(o.status.success(), "{cmd:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8(o.stdout).unwrap()
-}
+use common::{mxt, run_ok, tmp_dir};
 
 /// The error of a command that must fail cleanly: exit code 1 and an
 /// `error:` line, no panic.
@@ -30,7 +17,9 @@ fn run_err(cmd: &mut Command) -> String {
     let o = cmd.output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert_eq!(o.status.code(), Some(1), "{cmd:?} did not fail cleanly:\n{err}");
-    assert!(err.starts_with("error:") && !err.contains("internal error") && !err.contains("panicked"), "{cmd:?}:\n{err}");
+    // Mesa's device-select layer may print its own `error: XDG_RUNTIME_DIR ...` lines (docs/render.md).
+    let ours = err.lines().any(|l| l.starts_with("error: ") && !l.contains("XDG_RUNTIME_DIR"));
+    assert!(ours && !err.contains("internal error") && !err.contains("panicked"), "{cmd:?}:\n{err}");
     err
 }
 
@@ -46,7 +35,7 @@ fn small(cmd: &mut Command) -> &mut Command {
 
 #[test]
 fn renders_a_gif_and_png_frames_that_move() {
-    let dir = tmp_dir("live");
+    let dir = tmp_dir("render-live");
     let gif = dir.join("ant.gif");
     let out = run_ok(small(mxt().args(["render", "ant_reach_4", "--policy", "random", "--seconds", "0.5", "--out"]).arg(&gif)));
     assert!(out.contains("rendered 11 frames"), "{out}");
@@ -79,7 +68,7 @@ fn renders_a_gif_and_png_frames_that_move() {
 /// A recorded rollout is drawn from its body poses as the live run draws its state.
 #[test]
 fn a_recorded_rollout_renders_as_the_live_run() {
-    let dir = tmp_dir("mcap");
+    let dir = tmp_dir("render-mcap");
     let mcap = dir.join("zero.mcap");
     run_ok(
         mxt()
@@ -111,7 +100,7 @@ fn a_recorded_rollout_renders_as_the_live_run() {
 
 #[test]
 fn a_unimal_renders() {
-    let dir = tmp_dir("unimal");
+    let dir = tmp_dir("render-unimal");
     let list = run_ok(mxt().args(["list"]));
     let name = list.lines().find(|l| l.starts_with("unimal_")).expect("a unimal environment in the catalogue");
     let png = dir.join("u.png");
@@ -125,7 +114,7 @@ fn a_unimal_renders() {
 
 #[test]
 fn bad_input_is_a_clear_error() {
-    let dir = tmp_dir("hostile");
+    let dir = tmp_dir("render-hostile");
     let gif = dir.join("x.gif");
     let gif = gif.to_str().unwrap();
     let cases: &[(&[&str], &str)] = &[
@@ -154,7 +143,7 @@ fn bad_input_is_a_clear_error() {
     std::fs::write(&junk, b"not a policy").unwrap();
     run_err(mxt().args(["render", "ant_reach_4", "--policy"]).arg(&junk).args(["--out", gif]));
     // MP4 without ffmpeg on PATH names the fix.
-    let empty = tmp_dir("empty-path");
+    let empty = tmp_dir("render-empty-path");
     let err = run_err(small(mxt().env("PATH", &empty).args(["render", "ant_reach_4", "--seconds", "0.1", "--out"]).arg(dir.join("x.mp4"))));
     assert!(err.contains("ffmpeg") && err.contains(".gif"), "{err}");
     // No Vulkan driver: an error naming the fix, not a panic.

@@ -2,28 +2,15 @@
 //! files train a policy with `mxt train-bc --data mcap:DIR`, and that
 //! checkpoint drives a rollout again.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 use mxt_record::RolloutReader;
 
-fn mxt() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_mxt"))
-}
+mod common;
 
-fn tmp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mxt-rollout-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run_ok(cmd: &mut Command) -> String {
-    let o = cmd.output().unwrap();
-    assert!(o.status.success(), "{cmd:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8(o.stdout).unwrap()
-}
+use common::{mxt, run_ok, tmp_dir};
 
 fn run_err(cmd: &mut Command) -> String {
     let o = cmd.output().unwrap();
@@ -39,7 +26,7 @@ fn names_in(dir: &Path) -> Vec<String> {
 
 #[test]
 fn a_killed_rollout_leaves_no_file_under_the_final_name() {
-    let dir = tmp_dir("kill");
+    let dir = tmp_dir("rollout-kill");
     let out = dir.join("killed.mcap");
     // Far more episodes than the test waits for.
     let mut child =
@@ -65,7 +52,7 @@ fn a_killed_rollout_leaves_no_file_under_the_final_name() {
 
 #[test]
 fn rollout_refuses_bad_arguments_by_name() {
-    let dir = tmp_dir("bad");
+    let dir = tmp_dir("rollout-bad");
     let out = dir.join("x.mcap");
     let e = run_err(mxt().args(["rollout", "ant_reach_44", "--out"]).arg(&out));
     assert!(e.contains("unknown environment 'ant_reach_44'"), "{e}");
@@ -81,7 +68,7 @@ fn rollout_refuses_bad_arguments_by_name() {
 
 #[test]
 fn train_bc_learns_from_rollouts_and_its_checkpoint_rolls_out() {
-    let dir = tmp_dir("bc");
+    let dir = tmp_dir("rollout-bc");
     let data = dir.join("data");
     for (env, seed) in [("ant_reach_4", "1"), ("worm_touch_4", "2")] {
         let line = run_ok(

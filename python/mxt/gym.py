@@ -289,16 +289,8 @@ def make(
     observed with MTG layout ``obs`` (``mtg_v2`` = ``mtg_v2_base_m``, the
     paper's; ``mtg_v1``; or any layout name of docs/mtg.md).
     ``render_mode="rgb_array"`` makes :meth:`MxtEnv.render` return frames."""
-    return MxtEnv(
-        name,
-        obs,
-        history=history,
-        episode_length=episode_length,
-        render_mode=render_mode,
-        render_width=render_width,
-        render_height=render_height,
-        camera=camera,
-    )
+    render = {"render_mode": render_mode, "render_width": render_width, "render_height": render_height, "camera": camera}
+    return MxtEnv(name, obs, history=history, episode_length=episode_length, **render)
 
 
 def make_vec(

@@ -6,7 +6,30 @@ pub use mxt_oracle::client as oracle;
 
 pub use oracle::{Contact, Efc, Field, Fields, Model, Oracle};
 
+use std::path::PathBuf;
+use std::process::Command;
+
 use mxt_sim::rng::Rng;
+
+/// The `mxt` program of this build.
+pub fn mxt() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_mxt"))
+}
+
+/// A fresh, empty temporary directory for this test process and `tag`.
+pub fn tmp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("mxt-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `cmd`, which must succeed; its stdout.
+pub fn run_ok(cmd: &mut Command) -> String {
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{cmd:?} failed: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
 
 /// Seeded controls for one step: uniform in each actuator's `ctrlrange`,
 /// in [-1, 1] where it has none.
