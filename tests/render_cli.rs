@@ -54,6 +54,17 @@ fn renders_a_gif_and_png_frames_that_move() {
             assert!(a.compare(b, 8).unwrap().1 > 10, "two frames of a random rollout look the same");
         }
     }
+    // MP4 goes through ffmpeg: a file where it is on PATH, else an error naming it.
+    let mp4 = dir.join("ant.mp4");
+    let has_ffmpeg = Command::new("ffmpeg").arg("-version").output().is_ok_and(|o| o.status.success());
+    let mut cmd = mxt();
+    small(cmd.args(["render", "ant_reach_4", "--seconds", "0.2", "--out"]).arg(&mp4));
+    if has_ffmpeg {
+        run_ok(&mut cmd);
+        assert_eq!(&std::fs::read(&mp4).unwrap()[4..8], b"ftyp", "not an MP4 file");
+    } else {
+        assert!(run_err(&mut cmd).contains("install ffmpeg"));
+    }
     // One still frame; the same command draws the same pixels.
     let still = dir.join("still.png");
     for _ in 0..2 {
