@@ -87,7 +87,8 @@ pub enum NodeKind {
 pub struct Node {
     pub name: String,
     pub kind: NodeKind,
-    /// The MJCF body name (always set by `build_mtg`; `null` is reserved for
+    /// The MJCF body name, or for a body without one its label from
+    /// [`body_labels`] (always set by `build_mtg`; `null` is reserved for
     /// goals that are not bodies).
     pub body: Option<String>,
     /// MuJoCo body id (index in `Scene::bodies`).
@@ -546,11 +547,12 @@ impl<'a> Builder<'a> {
             }
         }
 
+        let labels = body_labels(scene);
         let mut nodes = Vec::with_capacity(node_bodies.len());
         let mut rows: Vec<Row> = Vec::new();
         for (n, &(bi, kind)) in node_bodies.iter().enumerate() {
             let body = &scene.bodies[bi];
-            let bctx = || format!("{}: body '{}'", self.ctx(), body.name);
+            let bctx = || format!("{}: body '{}'", self.ctx(), labels[bi]);
             let parent = if n == 0 {
                 None
             } else if kind == NodeKind::Agent {
@@ -597,9 +599,9 @@ impl<'a> Builder<'a> {
                 body.geoms.first().map(|g| NodeGeom { kind: g.kind, size: self.compiled.geoms[bi].first().map_or(g.size, |cg| cg.size) });
             let cb = &self.compiled.bodies[bi];
             let mut node = Node {
-                name: body.name.clone(),
+                name: labels[bi].clone(),
                 kind,
-                body: Some(body.name.clone()),
+                body: Some(labels[bi].clone()),
                 body_id: Some(bi),
                 parent,
                 limb_class,
@@ -755,4 +757,32 @@ fn check_finite(mtg: &Mtg) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A stable label per body of `scene` (MTG node names): the body's name,
+/// or for an unnamed body `PARENT/K`, with PARENT its parent's label and K
+/// its place among the parent's children (from 0), e.g. `front_left_leg/0`
+/// (`world/2` for the world's third child). A label that another body's
+/// name already takes gets `#ID` (the body id) appended. Renaming or adding
+/// bodies elsewhere in the tree leaves the labels of a subtree unchanged.
+pub fn body_labels(scene: &Scene) -> Vec<String> {
+    let taken: std::collections::HashSet<&str> = scene.bodies.iter().map(|b| b.name.as_str()).filter(|n| !n.is_empty()).collect();
+    let mut labels: Vec<String> = Vec::with_capacity(scene.bodies.len());
+    let mut children = vec![0usize; scene.bodies.len()];
+    for (i, b) in scene.bodies.iter().enumerate() {
+        let label = if i == 0 {
+            if b.name.is_empty() { "world".to_string() } else { b.name.clone() }
+        } else {
+            let k = children[b.parent];
+            children[b.parent] += 1;
+            if !b.name.is_empty() {
+                b.name.clone()
+            } else {
+                let l = format!("{}/{k}", labels[b.parent]);
+                if taken.contains(l.as_str()) { format!("{l}#{i}") } else { l }
+            }
+        };
+        labels.push(label);
+    }
+    labels
 }

@@ -304,3 +304,30 @@ fn every_procedural_catalogue_env_has_the_original_row_count_and_action_rows() {
     }
     assert!(checked >= 573, "only {checked} procedural envs");
 }
+
+/// Bodies without a name (as in Gymnasium's Ant) get `PARENT/K` labels,
+/// stable and unique, as node names; a tendon actuator's action sits on its
+/// first joint's row.
+#[test]
+fn unnamed_bodies_get_path_labels_and_tendon_actions_land_on_a_row() {
+    let xml = r#"<mujoco>
+      <worldbody>
+        <body name="torso"><freejoint/><geom size="0.2"/>
+          <body name="leg"><geom size="0.1" fromto="0 0 0 0.2 0 0" type="capsule"/>
+            <body pos="0.2 0 0"><joint name="hip" axis="0 0 1"/><geom size="0.1" fromto="0 0 0 0.2 0 0" type="capsule"/>
+              <body pos="0.2 0 0"><joint name="knee" axis="0 1 0"/><geom size="0.1" fromto="0 0 0 0.2 0 0" type="capsule"/></body>
+            </body>
+          </body>
+          <body name="leg/0"><joint name="other" axis="0 1 0"/><geom size="0.1"/></body>
+        </body>
+      </worldbody>
+      <tendon><fixed name="hipknee"><joint joint="knee" coef="1"/><joint joint="hip" coef="-1"/></fixed></tendon>
+      <actuator><motor name="t" tendon="hipknee"/><motor name="h" joint="hip"/></actuator>
+    </mujoco>"#;
+    let scene = mxt_compiler::mjcf::read_mjcf_str(xml, "unnamed.xml").unwrap();
+    assert_eq!(mxt_compiler::mtg::body_labels(&scene), ["world", "torso", "leg", "leg/0#3", "leg/0#3/0", "leg/0"]);
+    let m = build_mtg(&scene).unwrap();
+    assert!(m.nodes.iter().all(|n| !n.name.is_empty() && n.body.as_deref().is_some_and(|b| !b.is_empty())), "{:?}", names(&m));
+    let knee = m.rows.iter().position(|r| r.joint.as_deref() == Some("knee")).unwrap();
+    assert_eq!(m.rows[knee].action, Some(0), "the tendon actuator drives the knee row");
+}
