@@ -771,7 +771,11 @@ pub fn body_labels(scene: &Scene) -> Vec<String> {
     let mut children = vec![0usize; scene.bodies.len()];
     for (i, b) in scene.bodies.iter().enumerate() {
         let label = if i == 0 {
-            if b.name.is_empty() { "world".to_string() } else { b.name.clone() }
+            if b.name.is_empty() {
+                "world".to_string()
+            } else {
+                b.name.clone()
+            }
         } else {
             let k = children[b.parent];
             children[b.parent] += 1;
@@ -779,7 +783,11 @@ pub fn body_labels(scene: &Scene) -> Vec<String> {
                 b.name.clone()
             } else {
                 let l = format!("{}/{k}", labels[b.parent]);
-                if taken.contains(l.as_str()) { format!("{l}#{i}") } else { l }
+                if taken.contains(l.as_str()) {
+                    format!("{l}#{i}")
+                } else {
+                    l
+                }
             }
         };
         labels.push(label);

@@ -207,3 +207,52 @@ fn random_scenes_load_in_mujoco_and_compile_like_it() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// `<frame>`s (nested, in the world and in bodies, with childclass, every
+/// orientation form, degrees) holding bodies, joints, geoms (with and
+/// without fromto) and sites: mxt folds each frame into what it holds, and
+/// MuJoCo must compile the flattened model to the same one.
+const FRAMES: &str = r#"
+<mujoco model="frames">
+  <compiler angle="degree"/>
+  <default>
+    <default class="red"><geom rgba="1 0 0 1" size="0.3" density="700"/><joint damping="0.2"/></default>
+  </default>
+  <worldbody>
+    <frame name="f0" pos="1 0 0" euler="0 0 90" childclass="red">
+      <geom type="sphere"/>
+      <site name="s0" pos="0 0.2 0"/>
+      <frame pos="0 1 0" axisangle="1 0 0 180">
+        <body name="b" pos="0.5 0 0" euler="10 20 30">
+          <joint name="h" axis="1 0 0"/>
+          <geom type="capsule" fromto="0 0 0 0 0 1" size="0.1"/>
+          <frame pos="0.1 0.2 0.3" xyaxes="0 1 0 -1 0 0">
+            <joint name="s" type="slide" axis="0 0 1" pos="0 0.1 0"/>
+            <geom type="box" size="0.1 0.2 0.05" pos="0.1 0 0" quat="0.9 0.1 0.2 0.3"/>
+            <geom type="cylinder" fromto="0 0 0 0.3 0.1 0" size="0.05"/>
+            <site name="s1" type="capsule" fromto="0 0 0 0 0.2 0" size="0.01"/>
+            <body name="c" pos="0 0 0.4" zaxis="1 1 0"><joint name="h2" axis="0 1 0"/><geom type="ellipsoid" size="0.1 0.2 0.3"/></body>
+          </frame>
+        </body>
+      </frame>
+    </frame>
+  </worldbody>
+</mujoco>
+"#;
+
+#[test]
+fn frames_fold_into_what_they_hold_like_mujoco() {
+    let dir = scratch("frames");
+    let orig = dir.join("frames.xml");
+    std::fs::write(&orig, FRAMES).unwrap();
+    let scene = read_mjcf_str(FRAMES, &orig.to_string_lossy()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!write_mjcf(&scene).contains("<frame"), "frames are folded away");
+    let re = dir.join("re.xml");
+    std::fs::write(&re, write_mjcf(&scene)).unwrap();
+    let f = oracle(&[orig.clone(), re]);
+    for name in all_fields(&f[0]) {
+        assert_close("frames", &name, &f[1][&name], &f[0][&name], 1e-9);
+    }
+    check_compiled("frames", &compiled::compile(&scene).unwrap(), &f[0]);
+    std::fs::remove_dir_all(dir).unwrap();
+}

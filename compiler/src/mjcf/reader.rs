@@ -25,7 +25,7 @@ use crate::compiled;
 use crate::error::{Error, Result};
 use crate::scene::{
     Body, CompilerSettings, Cone, EqualityKind, Exclude, Flags, GeomType, InertiaFromGeom, Inertial, Integrator, Jacobian, Joint,
-    JointType, Quat, Scene, SimOptions, Solver, TendonJoint, TrnType,
+    JointType, Quat, Scene, SimOptions, Solver, TendonJoint, TrnType, Vec3,
 };
 use crate::task::Task;
 use mxt_math as math;
@@ -744,26 +744,73 @@ impl<'a> Reader<'a> {
             children: std::vec::IntoIter<El<'a>>,
             idx: usize,
             cls: String,
+            /// The pose of the enclosing `<frame>`s in the body's frame.
+            frame: Option<(Vec3, Quat)>,
         }
-        let mut stack = vec![Level { children: self.children(el)?.into_iter(), idx, cls: cls.to_string() }];
+        let mut stack = vec![Level { children: self.children(el)?.into_iter(), idx, cls: cls.to_string(), frame: None }];
         while let Some(top) = stack.last_mut() {
             let Some(c) = top.children.next() else {
                 stack.pop();
                 continue;
             };
-            let (idx, cls) = (top.idx, top.cls.clone());
-            if c.tag() == "body" {
+            let (idx, cls, frame) = (top.idx, top.cls.clone(), top.frame);
+            if matches!(c.tag(), "body" | "frame") && stack.len() > MAX_XML_DEPTH {
                 // Per file the XML depth check bounds this; included files nest further.
-                if stack.len() > MAX_XML_DEPTH {
-                    return Err(c.err(
-                        None,
-                        format!("bodies nested more than {MAX_XML_DEPTH} levels deep, counting included files (MuJoCo's limit)"),
-                    ));
+                return Err(
+                    c.err(None, format!("bodies nested more than {MAX_XML_DEPTH} levels deep, counting included files (MuJoCo's limit)"))
+                );
+            }
+            match c.tag() {
+                "body" => {
+                    let (child, child_cls) = self.read_body(c, idx, &cls)?;
+                    if let Some(f) = frame {
+                        let b = &mut self.scene.bodies[child];
+                        (b.pos, b.quat) = in_frame(f, b.pos, b.quat);
+                    }
+                    stack.push(Level { children: self.children(c)?.into_iter(), idx: child, cls: child_cls, frame: None });
                 }
-                let (child, child_cls) = self.read_body(c, idx, &cls)?;
-                stack.push(Level { children: self.children(c)?.into_iter(), idx: child, cls: child_cls });
-            } else {
-                self.read_body_item(c, idx, &cls)?;
+                "frame" => {
+                    // A pose and a childclass for what it holds, composed into them (MuJoCo 3's <frame>).
+                    c.check(&["name", "childclass", "pos", "quat", "axisangle", "euler", "xyaxes", "zaxis"], &[])?;
+                    let pos = c.vec::<3>("pos")?.unwrap_or([0.0; 3]);
+                    let quat = match read_orient(&c)? {
+                        Some(o) => self.resolve_orient(&c, &o)?,
+                        None => crate::scene::QUAT_IDENTITY,
+                    };
+                    let child_cls = match c.get("childclass") {
+                        Some(k) => {
+                            self.class(&c, k)?;
+                            k.to_string()
+                        }
+                        None => cls,
+                    };
+                    let pose = match frame {
+                        Some(f) => in_frame(f, pos, quat),
+                        None => (pos, quat),
+                    };
+                    stack.push(Level { children: self.children(c)?.into_iter(), idx, cls: child_cls, frame: Some(pose) });
+                }
+                _ => {
+                    if frame.is_some() && c.tag() == "inertial" {
+                        return Err(c.err(None, "an <inertial> cannot be inside a <frame>"));
+                    }
+                    let b = &self.scene.bodies[idx];
+                    let before = (b.joints.len(), b.geoms.len(), b.sites.len());
+                    self.read_body_item(c, idx, &cls)?;
+                    if let Some(f) = frame {
+                        let b = &mut self.scene.bodies[idx];
+                        for j in &mut b.joints[before.0..] {
+                            j.pos = in_frame(f, j.pos, crate::scene::QUAT_IDENTITY).0;
+                            j.axis = math::quat_rotate(f.1, j.axis);
+                        }
+                        for g in &mut b.geoms[before.1..] {
+                            place_in_frame(f, g.kind, &mut g.size, &mut g.pos, &mut g.quat, &mut g.fromto);
+                        }
+                        for st in &mut b.sites[before.2..] {
+                            place_in_frame(f, st.kind, &mut st.size, &mut st.pos, &mut st.quat, &mut st.fromto);
+                        }
+                    }
+                }
             }
         }
         Ok(())
@@ -815,7 +862,7 @@ impl<'a> Reader<'a> {
             }
             // Rendering only.
             "camera" | "light" => {}
-            t @ ("frame" | "composite" | "flexcomp" | "replicate" | "attach" | "plugin") => {
+            t @ ("composite" | "flexcomp" | "replicate" | "attach" | "plugin") => {
                 return Err(c.err(None, format!("<{t}> is not supported by mxt")));
             }
             t => return Err(c.err(None, format!("unknown or unsupported element <{t}> in a body"))),
@@ -1131,6 +1178,26 @@ impl<'a> Reader<'a> {
         }
         Ok(())
     }
+}
+
+/// The pose (`pos`, `quat`) given in `frame`, in the frame's parent (quaternion kept unit).
+fn in_frame(frame: (Vec3, Quat), pos: Vec3, quat: Quat) -> (Vec3, Quat) {
+    let (p, q) = math::frame_mul(frame.0, frame.1, pos, quat);
+    (p, unit_quat(q).unwrap_or(q))
+}
+
+/// A geom's or site's placement moved out of `frame`. A `fromto` is first
+/// resolved to its pose and size in the frame (MuJoCo composes that pose,
+/// which fixes the roll about the segment), so it is not kept.
+fn place_in_frame(frame: (Vec3, Quat), kind: GeomType, size: &mut Vec3, pos: &mut Vec3, quat: &mut Quat, fromto: &mut Option<[f64; 6]>) {
+    if let Some(ft) = fromto.as_ref() {
+        // The reader has already refused a fromto on a type without an axis.
+        if let Ok((p, q, sz)) = compiled::geom_frame(kind, *size, *pos, *quat, Some(ft)) {
+            (*pos, *quat, *size) = (p, q, sz);
+            *fromto = None;
+        }
+    }
+    (*pos, *quat) = in_frame(frame, *pos, *quat);
 }
 
 /// `<size memory>` in bytes as MuJoCo reads it (-1: automatic), or None.
