@@ -44,7 +44,7 @@ fn random_models(integrator: Integrator, n: u64) -> Vec<Model> {
         Integrator::RK4 => "RK4",
         Integrator::Implicit => "implicit",
     };
-    let opts = GenOptions { integrator: Some(name), gentle: true, max_bodies: 6, ..GenOptions::default() };
+    let opts = GenOptions { integrator: Some(name), gentle: true, max_bodies: 6, tendons: false, ..GenOptions::default() };
     let ms: Vec<Model> = (0..n)
         .map(|seed| {
             let xml = random_mjcf_with(2000 + seed, &opts);

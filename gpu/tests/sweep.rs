@@ -2,7 +2,7 @@
 //! `tests/sim_parity.rs`) stage by stage on many models in one mixed batch:
 //! one environment of every family x task of the catalogue, unimal
 //! fixtures, and random models with contacts and constraint rows
-//! (`mxt_oracle::randgen::random_contact_mjcf`: condim 1/3/4/6, both cones,
+//! (`mxt_oracle::randgen::random_contact_mjcf_with`, without tendons: condim 1/3/4/6, both cones,
 //! limits, friction loss, margins and gaps, explicit pairs). States come
 //! from 100 CPU steps under random controls, so the models stand, lie and
 //! touch.
@@ -72,7 +72,7 @@ fn random_models() -> Vec<(String, Model)> {
     let n = if full() { 120 } else { 16 };
     (0..n)
         .map(|seed| {
-            let xml = mxt_oracle::randgen::random_contact_mjcf(seed);
+            let xml = mxt_oracle::randgen::random_contact_mjcf_with(seed, false);
             let name = format!("random_contact {seed}");
             let scene = read_mjcf_str(&xml, &name).unwrap_or_else(|e| panic!("{name}: {e}"));
             (name.clone(), Model::from_scene(&scene).unwrap_or_else(|e| panic!("{name}: {e}")))

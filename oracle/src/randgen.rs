@@ -34,11 +34,21 @@ pub struct GenOptions {
     /// Keep parameters in a range where 1000-step trajectories stay smooth
     /// (damping everywhere, moderate stiffness and speeds).
     pub gentle: bool,
+    /// Add fixed tendons and tendon actuators (off for backends without them).
+    pub tendons: bool,
 }
 
 impl Default for GenOptions {
     fn default() -> Self {
-        GenOptions { max_bodies: 8, max_depth: 4, max_children: 3, integrator: None, disable_constraints: true, gentle: false }
+        GenOptions {
+            max_bodies: 8,
+            max_depth: 4,
+            max_children: 3,
+            integrator: None,
+            disable_constraints: true,
+            gentle: false,
+            tendons: true,
+        }
     }
 }
 
@@ -126,7 +136,11 @@ impl Gen {
             self.body(&mut out, 1, 2);
         }
         let _ = writeln!(out, "  </worldbody>");
-        let (tendons, tendon_acts) = self.tendons(&mut Rng::new(seed ^ TENDON_STREAM), !self.opts.disable_constraints);
+        let (tendons, tendon_acts) = if self.opts.tendons {
+            self.tendons(&mut Rng::new(seed ^ TENDON_STREAM), !self.opts.disable_constraints)
+        } else {
+            (String::new(), String::new())
+        };
         if !tendons.is_empty() {
             let _ = writeln!(out, "  <tendon>\n{tendons}  </tendon>");
         }
@@ -530,9 +544,16 @@ impl Gen {
 /// override flag or refsafe off. Boxes do not collide with boxes
 /// (`contype` 2), so every candidate pair has an exact collider.
 pub fn random_contact_mjcf(seed: u64) -> String {
+    random_contact_mjcf_with(seed, true)
+}
+
+/// As [`random_contact_mjcf`]; without `tendons`, no tendons, tendon
+/// actuators or equalities (for backends that have none), the rest of the
+/// model unchanged.
+pub fn random_contact_mjcf_with(seed: u64, tendons: bool) -> String {
     let mut g = Gen {
         rng: Rng::derived(seed, "contact"),
-        opts: GenOptions::default(),
+        opts: GenOptions { tendons, ..GenOptions::default() },
         nbodies: 0,
         njoints: 0,
         ngeoms: 0,
@@ -728,11 +749,11 @@ impl Gen {
         }
         let _ = writeln!(out, "  </worldbody>");
         let mut stream = Rng::new(seed ^ TENDON_STREAM);
-        let (tendons, tendon_acts) = self.tendons(&mut stream, true);
+        let (tendons, tendon_acts) = if self.opts.tendons { self.tendons(&mut stream, true) } else { (String::new(), String::new()) };
         if !tendons.is_empty() {
             let _ = writeln!(out, "  <tendon>\n{tendons}  </tendon>");
         }
-        let equalities = self.equalities(&mut stream, tendons.matches("<fixed").count());
+        let equalities = if self.opts.tendons { self.equalities(&mut stream, tendons.matches("<fixed").count()) } else { String::new() };
         if !equalities.is_empty() {
             let _ = writeln!(out, "  <equality>\n{equalities}  </equality>");
         }
