@@ -27,11 +27,7 @@ fn io_err(path: &Path, source: std::io::Error) -> RenderError {
     RenderError::Io { path: path.display().to_string(), source }
 }
 
-/// A hidden temporary beside `path` for this process.
-fn temp_beside(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-}
+use mxt_compiler::atomic::temp_beside;
 
 /// Moves a complete temporary onto its final name, on the disk first.
 fn commit(tmp: &Path, path: &Path) -> Result<()> {
@@ -124,15 +120,9 @@ pub fn png_decode(bytes: &[u8]) -> Result<Image> {
     Ok(Image { width: info.width, height: info.height, rgb })
 }
 
-/// Writes `bytes` to `path` through a temporary.
+/// Writes `bytes` to `path` through a temporary (`mxt_compiler::atomic`).
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    create_parent(path)?;
-    let tmp = temp_beside(path);
-    if let Err(e) = File::create(&tmp).and_then(|mut f| f.write_all(bytes)) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_err(path, e));
-    }
-    commit(&tmp, path)
+    mxt_compiler::atomic::write_atomic(path, bytes).map_err(|e| RenderError::Encode(e.to_string()))
 }
 
 enum Sink {

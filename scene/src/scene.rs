@@ -526,6 +526,16 @@ pub enum TrnType {
     Tendon,
 }
 
+impl TrnType {
+    /// The actuator attribute that names the target (`joint`, `tendon`).
+    pub fn keyword(self) -> &'static str {
+        match self {
+            TrnType::Joint => "joint",
+            TrnType::Tendon => "tendon",
+        }
+    }
+}
+
 /// An actuator, in MuJoCo's `<general>` form: `<motor>` and `<position>`
 /// are shortcuts the reader expands into these parameters, exactly as
 /// MuJoCo does.
@@ -643,6 +653,24 @@ pub enum EqualityKind {
     Joint,
     /// `<tendon tendon1 tendon2 polycoef>`: tendon lengths.
     Tendon,
+}
+
+impl EqualityKind {
+    /// The `<equality>` child element (`joint`, `tendon`).
+    pub fn keyword(self) -> &'static str {
+        match self {
+            EqualityKind::Joint => "joint",
+            EqualityKind::Tendon => "tendon",
+        }
+    }
+
+    /// The attributes naming the first and second object (`joint1`, `joint2`, ...).
+    pub fn object_attrs(self) -> [&'static str; 2] {
+        match self {
+            EqualityKind::Joint => ["joint1", "joint2"],
+            EqualityKind::Tendon => ["tendon1", "tendon2"],
+        }
+    }
 }
 
 /// One `<equality>` constraint: `x1 - x1_0 = poly(x2 - x2_0)` over joint

@@ -534,24 +534,13 @@ pub fn project_rows(m: &Model, d: &mut Data) {
         let kind = efc.efc_type[i];
         let id = efc.efc_id[i];
         match kind {
-            ConstraintType::FrictionDof => {
-                let (solref, solimp) = (&m.dof_solref[2 * id..2 * id + 2], &m.dof_solimp[5 * id..5 * id + 5]);
-                set_row(m, efc, i, solref, solimp, m.dof_invweight0[id], false, None);
-                i += 1;
-            }
-            ConstraintType::LimitJoint => {
-                let (solref, solimp) = (&m.jnt_solref[2 * id..2 * id + 2], &m.jnt_solimp[5 * id..5 * id + 5]);
-                set_row(m, efc, i, solref, solimp, m.dof_invweight0[m.jnt_dofadr[id]], true, None);
-                i += 1;
-            }
-            ConstraintType::FrictionTendon => {
-                let (solref, solimp) = (&m.tendon_solref_fri[2 * id..2 * id + 2], &m.tendon_solimp_fri[5 * id..5 * id + 5]);
-                set_row(m, efc, i, solref, solimp, m.tendon_invweight0[id], false, None);
-                i += 1;
-            }
-            ConstraintType::LimitTendon => {
-                let (solref, solimp) = (&m.tendon_solref_lim[2 * id..2 * id + 2], &m.tendon_solimp_lim[5 * id..5 * id + 5]);
-                set_row(m, efc, i, solref, solimp, m.tendon_invweight0[id], true, None);
+            ConstraintType::Equality
+            | ConstraintType::FrictionDof
+            | ConstraintType::LimitJoint
+            | ConstraintType::FrictionTendon
+            | ConstraintType::LimitTendon => {
+                let (solref, solimp, diag, positional) = single_row_params(m, kind, id);
+                set_row(m, efc, i, solref, solimp, diag, positional, None);
                 i += 1;
             }
             ConstraintType::ContactFrictionless | ConstraintType::ContactPyramidal | ConstraintType::ContactElliptic => {
@@ -595,21 +584,35 @@ pub fn project_rows(m: &Model, d: &mut Data) {
                 }
                 i += rows;
             }
-            ConstraintType::Equality => {
-                let (id1, id2) = (m.eq_obj1id[id], m.eq_obj2id[id]);
-                let weight = |o: usize| match m.eq_type[id] {
-                    EqualityKind::Joint => m.dof_invweight0[m.jnt_dofadr[o]],
-                    EqualityKind::Tendon => m.tendon_invweight0[o],
-                };
-                let diag = weight(id1) + if id2 >= 0 { weight(id2 as usize) } else { 0.0 };
-                let (solref, solimp) = (&m.eq_solref[2 * id..2 * id + 2], &m.eq_solimp[5 * id..5 * id + 5]);
-                set_row(m, efc, i, solref, solimp, diag, true, None);
-                i += 1;
-            }
         }
     }
     for r in 0..efc.nefc {
         efc.efc_D[r] = 1.0 / efc.efc_R[r];
+    }
+}
+
+/// A one-row constraint's `solref`, `solimp`, diagonal approximation and
+/// whether it is positional (frictional rows are not): equalities (the sum
+/// of their objects' weights), dof and tendon friction loss, joint and
+/// tendon limits. `kind` is not a contact.
+fn single_row_params(m: &Model, kind: ConstraintType, id: usize) -> (&[f64], &[f64], f64, bool) {
+    let two = 2 * id..2 * id + 2;
+    let five = 5 * id..5 * id + 5;
+    match kind {
+        ConstraintType::Equality => {
+            let weight = |o: usize| match m.eq_type[id] {
+                EqualityKind::Joint => m.dof_invweight0[m.jnt_dofadr[o]],
+                EqualityKind::Tendon => m.tendon_invweight0[o],
+            };
+            let id2 = m.eq_obj2id[id];
+            let diag = weight(m.eq_obj1id[id]) + if id2 >= 0 { weight(id2 as usize) } else { 0.0 };
+            (&m.eq_solref[two], &m.eq_solimp[five], diag, true)
+        }
+        ConstraintType::FrictionDof => (&m.dof_solref[two], &m.dof_solimp[five], m.dof_invweight0[id], false),
+        ConstraintType::LimitJoint => (&m.jnt_solref[two], &m.jnt_solimp[five], m.dof_invweight0[m.jnt_dofadr[id]], true),
+        ConstraintType::FrictionTendon => (&m.tendon_solref_fri[two], &m.tendon_solimp_fri[five], m.tendon_invweight0[id], false),
+        ConstraintType::LimitTendon => (&m.tendon_solref_lim[two], &m.tendon_solimp_lim[five], m.tendon_invweight0[id], true),
+        _ => unreachable!("contact rows have their own parameters"),
     }
 }
 

@@ -592,6 +592,7 @@ impl Model {
             if t.joints.is_empty() {
                 return Err(Error::invalid(tctx(), "a fixed tendon needs at least one joint"));
             }
+            let mut cols = Vec::with_capacity(t.joints.len());
             for w in &t.joints {
                 let jid = m.joint_id(&w.joint).ok_or_else(|| Error::invalid(tctx(), format!("joint '{}' does not exist", w.joint)))?;
                 if !matches!(m.jnt_type[jid], JointType::Hinge | JointType::Slide) {
@@ -602,8 +603,8 @@ impl Model {
                 }
                 m.wrap_objid.push(jid);
                 m.wrap_prm.push(w.coef);
+                cols.push(m.jnt_dofadr[jid]);
             }
-            let mut cols: Vec<usize> = t.joints.iter().filter_map(|w| m.joint_id(&w.joint)).map(|j| m.jnt_dofadr[j]).collect();
             cols.sort_unstable();
             if cols.windows(2).any(|w| w[0] == w[1]) {
                 return Err(Error::invalid(tctx(), "a joint is repeated (MuJoCo refuses it too)"));

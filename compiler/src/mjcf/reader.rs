@@ -1078,11 +1078,8 @@ impl<'a> Reader<'a> {
             apply_equality(&c, &mut e, true)?;
             e.name = c.get("name").unwrap_or_default().to_string();
             claim(&mut self.names.equality, &e.name, "equality", &c)?;
-            let (a1, a2, known) = match kind {
-                EqualityKind::Joint => ("joint1", "joint2", &self.names.joint),
-                EqualityKind::Tendon => ("tendon1", "tendon2", &self.names.tendon),
-            };
-            let what = &a1[..a1.len() - 1];
+            let [a1, a2] = kind.object_attrs();
+            let (what, known) = (kind.keyword(), if kind == EqualityKind::Joint { &self.names.joint } else { &self.names.tendon });
             let obj1 = c.get(a1).ok_or_else(|| c.err(Some(a1), "missing required attribute"))?;
             let obj2 = c.get(a2).unwrap_or_default();
             for (attr, name) in [(a1, obj1), (a2, obj2)] {

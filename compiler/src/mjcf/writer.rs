@@ -6,8 +6,8 @@ use std::fmt::Write as _;
 
 use super::{fmt_f64, TASK_TEXT_NAME};
 use crate::scene::{
-    Actuator, BiasType, Body, Cone, ContactPair, DynType, Equality, EqualityKind, Exclude, Flags, GainType, Geom, InertiaFromGeom,
-    Integrator, Jacobian, Joint, JointType, Scene, Site, Solver, Tendon, TrnType,
+    Actuator, BiasType, Body, Cone, ContactPair, DynType, Equality, Exclude, Flags, GainType, Geom, InertiaFromGeom, Integrator, Jacobian,
+    Joint, JointType, Scene, Site, Solver, Tendon,
 };
 
 /// One element's opening tag under construction.
@@ -458,11 +458,8 @@ fn write_tendon(t: &Tendon, out: &mut String) {
 }
 
 fn write_equality(e: &Equality, out: &mut String) {
-    let (tag, a1, a2) = match e.kind {
-        EqualityKind::Joint => ("joint", "joint1", "joint2"),
-        EqualityKind::Tendon => ("tendon", "tendon1", "tendon2"),
-    };
-    let mut t = Tag::new(tag).name(&e.name).attr(a1, &e.obj1);
+    let [a1, a2] = e.kind.object_attrs();
+    let mut t = Tag::new(e.kind.keyword()).name(&e.name).attr(a1, &e.obj1);
     if !e.obj2.is_empty() {
         t = t.attr(a2, &e.obj2);
     }
@@ -470,13 +467,9 @@ fn write_equality(e: &Equality, out: &mut String) {
 }
 
 fn write_actuator(a: &Actuator, out: &mut String) {
-    let target = match a.trntype {
-        TrnType::Joint => "joint",
-        TrnType::Tendon => "tendon",
-    };
     Tag::new("general")
         .name(&a.name)
-        .attr(target, &a.joint)
+        .attr(a.trntype.keyword(), &a.joint)
         .vec("gear", &a.gear)
         .bool("ctrllimited", a.ctrllimited)
         .vec("ctrlrange", &a.ctrlrange)

@@ -319,10 +319,7 @@ pub(super) fn apply_equality(el: &El, e: &mut Equality, instance: bool) -> Resul
     let mut known = instance_attrs(instance, &["active", "solref", "solimp"]);
     if instance {
         known.push("polycoef");
-        known.extend_from_slice(match e.kind {
-            EqualityKind::Joint => &["joint1", "joint2"],
-            EqualityKind::Tendon => &["tendon1", "tendon2"],
-        });
+        known.extend_from_slice(&e.kind.object_attrs());
     }
     el.check(&known, &[])?;
     if let Some(a) = el.bool("active")? {
