@@ -25,6 +25,7 @@ Run by hand: `python scripts/gpu_peers.py < request.json`.
 import inspect
 import json
 import os
+import re
 import sys
 import time
 import traceback
@@ -39,6 +40,24 @@ def failure(e):
     last = traceback.extract_tb(e.__traceback__)[-1:] if e.__traceback__ else []
     where = f" (at {last[0].filename}:{last[0].lineno})" if last else ""
     return {"error": f"{type(e).__name__}: {e}{where}"}
+
+
+def load(mujoco, path):
+    """The peer's MjModel of `path`. MuJoCo 4.1 (the peers' release) no longer
+    reads geom/solmix; where every geom has the same solmix, the mixing weight
+    is 1/2 whatever the value, so the attribute is dropped and the model is
+    unchanged. Otherwise the peer cannot load it as written."""
+    try:
+        return mujoco.MjModel.from_xml_path(path)
+    except ValueError as e:
+        if "'solmix'" not in str(e):
+            raise
+        with open(path) as f:
+            xml = f.read()
+        values = set(re.findall(r'\ssolmix="([^"]*)"', xml))
+        if len(values) > 1:
+            raise ValueError(f"{e}; the geoms' solmix differ ({sorted(values)}), so it cannot be dropped") from None
+        return mujoco.MjModel.from_xml_string(re.sub(r'\ssolmix="[^"]*"', "", xml))
 
 
 def controls(np, mjm, nworld, steps, seed):
@@ -186,7 +205,7 @@ def main():
     results = []
     for spec in request["models"]:
         try:
-            mjm = mujoco.MjModel.from_xml_path(spec["path"])
+            mjm = load(mujoco, spec["path"])
         except Exception as e:  # noqa: BLE001
             for n in request["worlds"]:
                 results.append({"label": spec["label"], "worlds": n, "mjx": failure(e), "warp": failure(e)})

@@ -40,6 +40,9 @@ pub struct GpuArgs {
     /// A division (`mxt divisions`): each of its environments, and all of them as one mixed batch.
     #[arg(long)]
     pub division: Option<String>,
+    /// With `--division`: measure the mixed batch alone, not each environment too.
+    #[arg(long, requires = "division")]
+    pub mixed_only: bool,
     /// World counts, comma-separated.
     #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = [1024usize, 4096, 16384])]
     pub worlds: Vec<usize>,
@@ -265,7 +268,8 @@ pub fn run(args: GpuArgs) -> anyhow::Result<()> {
     probe(args.gpu_runtime)?;
     let device_s = t.elapsed().as_secs_f64();
     let prepared = names.iter().map(|n| prepare(&catalogue, n, args.if_refused)).collect::<anyhow::Result<Vec<_>>>()?;
-    let mut rows: Vec<Row> = prepared.iter().map(|p| Row { label: p.name.clone(), envs: vec![p] }).collect();
+    let mut rows: Vec<Row> =
+        if args.mixed_only { Vec::new() } else { prepared.iter().map(|p| Row { label: p.name.clone(), envs: vec![p] }).collect() };
     if let (Some(d), Some(envs)) = (&args.division, &division) {
         let envs = envs.iter().map(|e| prepared.iter().find(|p| &p.name == e).expect("prepared above")).collect();
         rows.push(Row { label: d.clone(), envs });
@@ -281,7 +285,16 @@ pub fn run(args: GpuArgs) -> anyhow::Result<()> {
         let mut per = Vec::new();
         if r.refused().is_none() {
             for &n in &args.worlds {
-                per.push(measure(r, n, &args)?);
+                let m = measure(r, n, &args)?;
+                // The table comes at the end; a run cut short still shows what it measured.
+                eprintln!(
+                    "  measured {} x {n}: gpu {:.0} (zero) {:.0} (random), cpu {:.0} world-steps/s",
+                    r.label,
+                    m["zero_sps"].as_f64().unwrap_or(f64::NAN),
+                    m["random_sps"].as_f64().unwrap_or(f64::NAN),
+                    m["cpu"]["random_sps"].as_f64().unwrap_or(f64::NAN)
+                );
+                per.push(m);
             }
         }
         results.push(per);
