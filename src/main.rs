@@ -45,6 +45,8 @@ enum Command {
     Rollout(Box<cmd::rollout::Args>),
     /// Draw an environment under a policy (or a recorded rollout) into a GIF, MP4 or PNG frames, headless.
     Render(Box<cmd::render::Args>),
+    /// Attention maps of a Transformer checkpoint along one rollout: PNG heatmaps per layer and attention.json.
+    Attention(cmd::attention::Args),
     /// Evaluate a policy on a division: normalized final distance and success rate per environment.
     Eval(cmd::eval::Args),
     /// Redraw the chart of training run directories from their CSV (learning.png, loss.png).
@@ -86,6 +88,7 @@ fn main() -> ExitCode {
         Command::TrainExpert(args) => cmd::train_expert::run(*args),
         Command::Rollout(args) => cmd::rollout::run(*args),
         Command::Render(args) => cmd::render::run(*args),
+        Command::Attention(args) => cmd::attention::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Plot(args) => cmd::plot::run(args),
         Command::Collect(args) => cmd::collect::run(*args),

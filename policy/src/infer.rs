@@ -80,16 +80,26 @@ impl<B: Backend> Inference<B> {
     pub fn act(&self, items: &[(&EnvGraph, &[f32])]) -> Result<Vec<Vec<f32>>> {
         let hb = self.batch(items)?;
         let out = self.model.forward(&hb.to_device::<B>(&self.device));
+        self.actions(items, hb.rows, out)
+    }
+
+    /// Each item's actions from the policy's per-row output over `rows` padded rows.
+    fn actions(&self, items: &[(&EnvGraph, &[f32])], rows: usize, out: burn::tensor::Tensor<B, 3>) -> Result<Vec<Vec<f32>>> {
         let per_row = self.config.head.actions(out).into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default();
-        let l = hb.rows;
-        items.iter().enumerate().map(|(i, (g, _))| g.actions_from_rows(&per_row[i * l..(i + 1) * l])).collect()
+        items.iter().enumerate().map(|(i, (g, _))| g.actions_from_rows(&per_row[i * rows..(i + 1) * rows])).collect()
     }
 
     /// Attention weights of each layer for each item (empty for the MLP and GNN).
     pub fn attention(&self, items: &[(&EnvGraph, &[f32])]) -> Result<Vec<AttentionMaps>> {
+        Ok(self.act_with_attention(items)?.1)
+    }
+
+    /// [`act`](Self::act) and [`attention`](Self::attention) from one forward pass.
+    pub fn act_with_attention(&self, items: &[(&EnvGraph, &[f32])]) -> Result<(Vec<Vec<f32>>, Vec<AttentionMaps>)> {
         let hb = self.batch(items)?;
-        let (_, layers) = self.model.forward_with_attention(&hb.to_device::<B>(&self.device));
+        let (out, layers) = self.model.forward_with_attention(&hb.to_device::<B>(&self.device));
         let l = hb.rows;
+        let actions = self.actions(items, l, out)?;
         let per_layer: Vec<(usize, Vec<f32>)> = layers
             .into_iter()
             .map(|w| {
@@ -97,7 +107,7 @@ impl<B: Backend> Inference<B> {
                 (heads, w.into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default())
             })
             .collect();
-        Ok(hb
+        let maps = hb
             .real_rows
             .iter()
             .enumerate()
@@ -115,6 +125,7 @@ impl<B: Backend> Inference<B> {
                     })
                     .collect(),
             })
-            .collect())
+            .collect();
+        Ok((actions, maps))
     }
 }

@@ -194,10 +194,15 @@ fn draw_lines(root: &DrawingArea<BitMapBackend, Shift>, c: &LineChart) -> Result
 
 /// A white `W x H` picture (RGB, row-major) with `draw` applied.
 fn render(draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()>) -> Result<Vec<u8>> {
+    render_sized((W, H), draw)
+}
+
+/// A white picture of `size` pixels (RGB, row-major) with `draw` applied.
+fn render_sized(size: (u32, u32), draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()>) -> Result<Vec<u8>> {
     font()?;
-    let mut rgb = vec![255u8; (W * H * 3) as usize];
+    let mut rgb = vec![255u8; (size.0 * size.1 * 3) as usize];
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         draw(&root)?;
         root.present().map_err(err)?;
@@ -281,6 +286,157 @@ pub fn write_bar_chart(path: &Path, c: &BarChart) -> Result<()> {
     write_atomic(path, &png_rgb(W, H, &bar_chart_rgb(c)?))
 }
 
+/// Heatmaps side by side sharing row and column labels and one colour
+/// scale (viridis), with a colour bar: attention maps along a rollout.
+#[derive(Clone, Debug)]
+pub struct HeatmapStrip {
+    pub title: String,
+    /// What a row and a column are (axis descriptions).
+    pub row_desc: String,
+    pub col_desc: String,
+    pub row_labels: Vec<String>,
+    pub col_labels: Vec<String>,
+    /// Per panel: its caption and `rows x cols` values, row-major.
+    pub panels: Vec<(String, Vec<f64>)>,
+    /// The colour scale's ends; values outside are drawn at the nearer end.
+    pub range: (f64, f64),
+    /// What the colour means (the colour bar's label).
+    pub scale_label: String,
+}
+
+/// Pixel geometry of a [`HeatmapStrip`]: the cells stay square-ish and
+/// readable for a 5-row ant and a 40-row centipede, and a panel of 1000
+/// time steps gets one pixel per step.
+struct StripLayout {
+    cell: (u32, u32),
+    left: u32,
+    top: u32,
+    gap: u32,
+    size: (u32, u32),
+    /// Column labels drawn rotated, one per column (else a sparse horizontal subset).
+    rotated: bool,
+}
+
+const HEAT_LABEL_PX: u32 = 13;
+
+fn text_px(s: &str) -> u32 {
+    // DejaVu Sans at 13 px averages about 7 px per character.
+    7 * s.chars().count() as u32 + 4
+}
+
+impl HeatmapStrip {
+    fn check(&self) -> Result<(usize, usize)> {
+        let (r, c) = (self.row_labels.len(), self.col_labels.len());
+        if r == 0 || c == 0 || self.panels.is_empty() {
+            return Err(err(format!("heatmap '{}': no rows, columns or panels", self.title)));
+        }
+        if let Some((name, v)) = self.panels.iter().find(|(_, v)| v.len() != r * c) {
+            return Err(err(format!("heatmap '{}': panel '{name}' has {} values; expected {r} x {c}", self.title, v.len())));
+        }
+        if !(self.range.0.is_finite() && self.range.1.is_finite() && self.range.1 > self.range.0) {
+            return Err(err(format!("heatmap '{}': colour range {:?} is empty", self.title, self.range)));
+        }
+        Ok((r, c))
+    }
+
+    fn layout(&self, rows: usize, cols: usize) -> StripLayout {
+        let p = self.panels.len() as u32;
+        let cw = (1500 / (cols as u32 * p)).clamp(1, 28);
+        let ch = (520 / rows as u32).clamp(6, 28);
+        let rotated = cols <= 48 && cw >= 10;
+        let longest = |v: &[String]| v.iter().map(|s| text_px(s)).max().unwrap_or(0);
+        let left = longest(&self.row_labels) + 40;
+        let top = 76;
+        let bottom = if rotated { longest(&self.col_labels) } else { 22 } + 44;
+        let gap = 28;
+        let bar = 110;
+        let panels_w = p * cols as u32 * cw + (p - 1) * gap;
+        let w = (left + panels_w + gap + bar).max(text_px(&self.title) * 2 + 40);
+        let h = top + rows as u32 * ch + bottom;
+        StripLayout { cell: (cw, ch), left, top, gap, size: (w, h), rotated }
+    }
+}
+
+/// Renders `c` to RGB pixels; returns `(width, height, rgb)`.
+pub fn heatmap_strip_rgb(c: &HeatmapStrip) -> Result<(u32, u32, Vec<u8>)> {
+    use plotters::style::colors::colormaps::ViridisRGB;
+    let (rows, cols) = c.check()?;
+    let l = c.layout(rows, cols);
+    let colour = |v: f64| -> RGBColor {
+        let v = if v.is_finite() { v } else { c.range.0 };
+        ViridisRGB::get_color_normalized(v.clamp(c.range.0, c.range.1), c.range.0, c.range.1)
+    };
+    let rgb = render_sized(l.size, |root| {
+        // Made inside: a font is looked up when made, and render_sized registers it first.
+        let label = (FONT, HEAT_LABEL_PX as f64).into_font().color(&BLACK);
+        let draw_err = |e: DrawingAreaErrorKind<_>| err(e);
+        root.draw(&Text::new(c.title.clone(), (l.left as i32, 14), (FONT, 22).into_font())).map_err(draw_err)?;
+        let (cw, ch) = (l.cell.0 as i32, l.cell.1 as i32);
+        let panel_w = cols as i32 * cw;
+        let y0 = l.top as i32;
+        for (k, (caption, values)) in c.panels.iter().enumerate() {
+            let x0 = l.left as i32 + k as i32 * (panel_w + l.gap as i32);
+            root.draw(&Text::new(caption.clone(), (x0, y0 - 22), (FONT, 15).into_font())).map_err(draw_err)?;
+            for r in 0..rows {
+                for q in 0..cols {
+                    let (x, y) = (x0 + q as i32 * cw, y0 + r as i32 * ch);
+                    root.draw(&Rectangle::new([(x, y), (x + cw, y + ch)], colour(values[r * cols + q]).filled())).map_err(draw_err)?;
+                }
+            }
+            root.draw(&Rectangle::new([(x0, y0), (x0 + panel_w, y0 + rows as i32 * ch)], BLACK.stroke_width(1))).map_err(draw_err)?;
+            // Column labels under every panel; row labels left of the first.
+            let yb = y0 + rows as i32 * ch + 4;
+            if l.rotated {
+                let rot = label.clone().transform(FontTransform::Rotate90);
+                for (q, s) in c.col_labels.iter().enumerate() {
+                    let x = x0 + q as i32 * cw + cw / 2 + HEAT_LABEL_PX as i32 / 2;
+                    root.draw(&Text::new(s.clone(), (x, yb), rot.clone())).map_err(draw_err)?;
+                }
+            } else {
+                let every = cols.div_ceil(8).max(1);
+                for q in (0..cols).step_by(every) {
+                    let x = x0 + q as i32 * cw;
+                    root.draw(&Rectangle::new([(x, yb - 4), (x + 1, yb)], BLACK.filled())).map_err(draw_err)?;
+                    root.draw(&Text::new(c.col_labels[q].clone(), (x - 4, yb + 2), label.clone())).map_err(draw_err)?;
+                }
+            }
+            if k == 0 {
+                for (r, s) in c.row_labels.iter().enumerate() {
+                    let y = y0 + r as i32 * ch + ch / 2 - HEAT_LABEL_PX as i32 / 2;
+                    root.draw(&Text::new(s.clone(), (x0 - text_px(s) as i32 - 2, y), label.clone())).map_err(draw_err)?;
+                }
+            }
+        }
+        // Axis descriptions: the row one rotated along the left edge, the column one centred below.
+        let desc = (FONT, 16).into_font();
+        let mid_y = y0 + rows as i32 * ch / 2 + text_px(&c.row_desc) as i32 / 2;
+        root.draw(&Text::new(c.row_desc.clone(), (6, mid_y), desc.clone().transform(FontTransform::Rotate270))).map_err(draw_err)?;
+        let strip_w = c.panels.len() as i32 * (panel_w + l.gap as i32) - l.gap as i32;
+        let xd = l.left as i32 + strip_w / 2 - text_px(&c.col_desc) as i32 / 2;
+        root.draw(&Text::new(c.col_desc.clone(), (xd, l.size.1 as i32 - 24), desc.clone())).map_err(draw_err)?;
+        // The colour bar, low at the bottom, with its ends and middle labelled.
+        let xb = l.left as i32 + strip_w + l.gap as i32;
+        let hb = rows as i32 * ch;
+        for i in 0..hb {
+            let v = c.range.1 - (c.range.1 - c.range.0) * i as f64 / (hb - 1).max(1) as f64;
+            root.draw(&Rectangle::new([(xb, y0 + i), (xb + 16, y0 + i + 1)], colour(v).filled())).map_err(draw_err)?;
+        }
+        for (f, v) in [(0.0, c.range.1), (0.5, 0.5 * (c.range.0 + c.range.1)), (1.0, c.range.0)] {
+            let y = y0 + (f * (hb - 1) as f64) as i32 - HEAT_LABEL_PX as i32 / 2;
+            root.draw(&Text::new(lin_tick(v), (xb + 20, y), label.clone())).map_err(draw_err)?;
+        }
+        root.draw(&Text::new(c.scale_label.clone(), (xb, y0 - 22), (FONT, 15).into_font())).map_err(draw_err)?;
+        Ok(())
+    })?;
+    Ok((l.size.0, l.size.1, rgb))
+}
+
+/// Writes `c` to `path` as PNG, atomically.
+pub fn write_heatmap_strip(path: &Path, c: &HeatmapStrip) -> Result<()> {
+    let (w, h, rgb) = heatmap_strip_rgb(c)?;
+    write_atomic(path, &png_rgb(w, h, &rgb))
+}
+
 /// A minimal PNG encoder: 8-bit RGB, no filtering, zlib via miniz_oxide.
 pub fn png_rgb(w: u32, h: u32, rgb: &[u8]) -> Vec<u8> {
     let stride = 3 * w as usize;
@@ -344,6 +500,29 @@ mod tests {
                 },
             ],
         }
+    }
+
+    #[test]
+    fn heatmap_strips_draw_cells_labels_and_a_colour_bar() {
+        let labels: Vec<String> = ["torso", "hip_1", "ankle_1", "goal"].iter().map(|s| s.to_string()).collect();
+        let panel = |t: f64| (0..16).map(|i| (i as f64 * 0.05 + t).min(1.0)).collect::<Vec<f64>>();
+        let strip = HeatmapStrip {
+            title: "attention".into(),
+            row_desc: "query row".into(),
+            col_desc: "key row".into(),
+            row_labels: labels.clone(),
+            col_labels: labels,
+            panels: vec![("step 0".into(), panel(0.0)), ("step 9".into(), panel(0.2))],
+            range: (0.0, 1.0),
+            scale_label: "weight".into(),
+        };
+        let (w, h, rgb) = heatmap_strip_rgb(&strip).unwrap();
+        assert_eq!(rgb.len(), (w * h * 3) as usize);
+        let coloured = rgb.chunks_exact(3).filter(|p| p.iter().max().unwrap() - p.iter().min().unwrap() > 60).count();
+        assert!(coloured > 2000, "{coloured} coloured pixels");
+        let mut bad = strip.clone();
+        bad.panels[1].1.pop();
+        assert!(heatmap_strip_rgb(&bad).unwrap_err().to_string().contains("panel 'step 9' has 15 values"));
     }
 
     #[test]

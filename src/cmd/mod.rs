@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod attention;
 pub mod bench;
 pub mod bench_envs;
 pub mod collect;
