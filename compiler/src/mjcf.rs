@@ -7,9 +7,10 @@
 //! - [`read_mjcf_str`], [`read_mjcf_file`]: MJCF -> [`Scene`], resolving
 //!   `<default>` classes, `childclass`, `compiler angle/eulerseq/autolimits`,
 //!   every orientation form, `<include>` and the actuator shortcuts the way
-//!   MuJoCo's parser does. Elements that cannot change physics (assets,
-//!   cameras, lights, sensors, visual settings) are dropped; anything that
-//!   would change physics and that the IR cannot hold is an [`crate::Error::Mjcf`].
+//!   MuJoCo's parser does, and the `<sensor>`s and `<keyframe>`s mxt
+//!   simulates. Elements that cannot change physics (assets, cameras,
+//!   lights, visual settings) are dropped; anything that would change
+//!   physics or sensing and that the IR cannot hold is an [`crate::Error::Mjcf`].
 //!
 //! `docs/mjcf.md` lists what is supported, dropped and rejected.
 

@@ -10,7 +10,7 @@ use mxt_compiler::mjcf::{read_mjcf_file, read_mjcf_str};
 use mxt_compiler::Error;
 
 /// Every corpus file with words its error message must contain.
-const EXPECTED: [(&str, &[&str]); 40] = [
+const EXPECTED: [(&str, &[&str]); 50] = [
     ("bad_xml.xml", &["malformed XML", ":3:"]),
     ("empty.xml", &["malformed XML"]),
     ("bad_root.xml", &["<robot>", "root element must be <mujoco>"]),
@@ -51,6 +51,16 @@ const EXPECTED: [(&str, &[&str]); 40] = [
     ("bad_flag.xml", &["<flag>", "'gravity'", "'off'"]),
     ("include_cycle.xml", &["<include>", "include cycle"]),
     ("degree_typo.xml", &["<compiler>", "'angle'", "'degrees'"]),
+    ("sensor_unknown_object.xml", &[":14:", "<jointpos>", "'joint'", "unknown joint 'knee'"]),
+    ("sensor_unsupported.xml", &[":14:", "<rangefinder>", "not supported"]),
+    ("sensor_ball_joint.xml", &["<jointvel>", "'joint'", "'ball'", "slide or hinge"]),
+    ("sensor_unlimited.xml", &["<jointlimitfrc>", "'joint'", "not limited"]),
+    ("sensor_cutoff_quat.xml", &["<framequat>", "'cutoff'", "quaternion"]),
+    ("sensor_history.xml", &["<jointpos>", "'nsample'", "history"]),
+    ("sensor_camera.xml", &["<framepos>", "'objtype'", "camera"]),
+    ("sensor_reference.xml", &["<framepos>", "'reftype'", "together"]),
+    ("keyframe_size.xml", &[":14:", "<key>", "'qpos'", "expected 5 numbers (nq = 5), got 4"]),
+    ("keyframe_act.xml", &["<key>", "'act'", "expected 0 numbers"]),
 ];
 
 fn corpus() -> std::path::PathBuf {

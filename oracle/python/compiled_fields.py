@@ -27,7 +27,13 @@ FIELDS = [
     "tendon_stiffness", "tendon_damping", "tendon_frictionloss", "tendon_lengthspring", "tendon_length0",
     "tendon_solref_lim", "tendon_solimp_lim", "tendon_solref_fri", "tendon_solimp_fri", "tendon_invweight0",
     "eq_type", "eq_obj1id", "eq_obj2id", "eq_active0", "eq_solref", "eq_solimp", "eq_data",
+    "sensor_type", "sensor_datatype", "sensor_needstage", "sensor_objtype", "sensor_objid", "sensor_reftype",
+    "sensor_refid", "sensor_dim", "sensor_adr", "sensor_cutoff", "sensor_noise",
+    "key_time", "key_qpos", "key_qvel", "key_act", "key_ctrl", "key_mpos", "key_mquat",
 ]
+
+# Sizes returned as one-number fields.
+SIZES = ["nexclude", "nsensor", "nsensordata", "nkey"]
 
 OPTION_FIELDS = ["timestep", "gravity", "wind", "magnetic", "density", "viscosity", "impratio", "tolerance",
                  "ls_tolerance", "noslip_tolerance", "ccd_tolerance", "integrator", "cone", "jacobian", "solver",
@@ -45,7 +51,8 @@ def flat(x):
 def fields(path):
     m = mujoco.MjModel.from_xml_path(path)
     out = {f: flat(getattr(m, f)) for f in FIELDS}
-    out["nexclude"] = [float(m.nexclude)]
+    for n in SIZES:
+        out[n] = [float(getattr(m, n))]
     for f in OPTION_FIELDS:
         out["opt_" + f] = flat(getattr(m.opt, f)) if hasattr(getattr(m.opt, f), "flatten") else [float(getattr(m.opt, f))]
     return out

@@ -44,6 +44,12 @@ pub struct Scene {
     pub excludes: Vec<Exclude>,
     /// `<contact><pair>`: explicit geom pairs.
     pub pairs: Vec<ContactPair>,
+    /// `<sensor>`: in model order (the order of `sensordata`).
+    #[serde(default)]
+    pub sensors: Vec<Sensor>,
+    /// `<keyframe>`: named states to reset to.
+    #[serde(default)]
+    pub keyframes: Vec<Keyframe>,
     /// The task, when this scene is an environment (procedural or unimal).
     pub task: Option<Task>,
 }
@@ -731,6 +737,353 @@ pub struct ContactPair {
     pub gap: f64,
 }
 
+/// A sensor type (MuJoCo's `mjtSensor`, the kinds mxt simulates); the
+/// discriminant is MuJoCo's code.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorType {
+    Touch = 0,
+    Accelerometer = 1,
+    Velocimeter = 2,
+    Gyro = 3,
+    Force = 4,
+    Torque = 5,
+    Magnetometer = 6,
+    JointPos = 9,
+    JointVel = 10,
+    TendonPos = 11,
+    TendonVel = 12,
+    ActuatorPos = 13,
+    ActuatorVel = 14,
+    ActuatorFrc = 15,
+    JointActuatorFrc = 16,
+    TendonActuatorFrc = 17,
+    BallQuat = 18,
+    BallAngVel = 19,
+    JointLimitPos = 20,
+    JointLimitVel = 21,
+    JointLimitFrc = 22,
+    TendonLimitPos = 23,
+    TendonLimitVel = 24,
+    TendonLimitFrc = 25,
+    FramePos = 26,
+    FrameQuat = 27,
+    FrameXAxis = 28,
+    FrameYAxis = 29,
+    FrameZAxis = 30,
+    FrameLinVel = 31,
+    FrameAngVel = 32,
+    FrameLinAcc = 33,
+    FrameAngAcc = 34,
+    SubtreeCom = 35,
+    SubtreeLinVel = 36,
+    SubtreeAngMom = 37,
+    Clock = 45,
+}
+
+/// How a sensor names its object in MJCF.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SensorTarget {
+    /// `site="..."`.
+    Site,
+    /// `joint="..."` (hinge or slide unless the type says ball).
+    Joint,
+    /// `tendon="..."`.
+    Tendon,
+    /// `actuator="..."`.
+    Actuator,
+    /// `body="..."` (the subtree sensors).
+    Body,
+    /// `objtype` + `objname`, optionally `reftype` + `refname`.
+    Frame,
+    /// No object (`clock`).
+    None,
+}
+
+impl SensorType {
+    /// Every type, in MuJoCo's code order.
+    pub const ALL: [SensorType; 37] = {
+        use SensorType::*;
+        [
+            Touch,
+            Accelerometer,
+            Velocimeter,
+            Gyro,
+            Force,
+            Torque,
+            Magnetometer,
+            JointPos,
+            JointVel,
+            TendonPos,
+            TendonVel,
+            ActuatorPos,
+            ActuatorVel,
+            ActuatorFrc,
+            JointActuatorFrc,
+            TendonActuatorFrc,
+            BallQuat,
+            BallAngVel,
+            JointLimitPos,
+            JointLimitVel,
+            JointLimitFrc,
+            TendonLimitPos,
+            TendonLimitVel,
+            TendonLimitFrc,
+            FramePos,
+            FrameQuat,
+            FrameXAxis,
+            FrameYAxis,
+            FrameZAxis,
+            FrameLinVel,
+            FrameAngVel,
+            FrameLinAcc,
+            FrameAngAcc,
+            SubtreeCom,
+            SubtreeLinVel,
+            SubtreeAngMom,
+            Clock,
+        ]
+    };
+
+    /// The `<sensor>` child element.
+    pub fn keyword(self) -> &'static str {
+        use SensorType::*;
+        match self {
+            Touch => "touch",
+            Accelerometer => "accelerometer",
+            Velocimeter => "velocimeter",
+            Gyro => "gyro",
+            Force => "force",
+            Torque => "torque",
+            Magnetometer => "magnetometer",
+            JointPos => "jointpos",
+            JointVel => "jointvel",
+            TendonPos => "tendonpos",
+            TendonVel => "tendonvel",
+            ActuatorPos => "actuatorpos",
+            ActuatorVel => "actuatorvel",
+            ActuatorFrc => "actuatorfrc",
+            JointActuatorFrc => "jointactuatorfrc",
+            TendonActuatorFrc => "tendonactuatorfrc",
+            BallQuat => "ballquat",
+            BallAngVel => "ballangvel",
+            JointLimitPos => "jointlimitpos",
+            JointLimitVel => "jointlimitvel",
+            JointLimitFrc => "jointlimitfrc",
+            TendonLimitPos => "tendonlimitpos",
+            TendonLimitVel => "tendonlimitvel",
+            TendonLimitFrc => "tendonlimitfrc",
+            FramePos => "framepos",
+            FrameQuat => "framequat",
+            FrameXAxis => "framexaxis",
+            FrameYAxis => "frameyaxis",
+            FrameZAxis => "framezaxis",
+            FrameLinVel => "framelinvel",
+            FrameAngVel => "frameangvel",
+            FrameLinAcc => "framelinacc",
+            FrameAngAcc => "frameangacc",
+            SubtreeCom => "subtreecom",
+            SubtreeLinVel => "subtreelinvel",
+            SubtreeAngMom => "subtreeangmom",
+            Clock => "clock",
+        }
+    }
+
+    /// The type whose element is `keyword`.
+    pub fn from_keyword(keyword: &str) -> Option<SensorType> {
+        SensorType::ALL.iter().copied().find(|t| t.keyword() == keyword)
+    }
+
+    /// MuJoCo's `mjtSensor` code.
+    pub fn code(self) -> i32 {
+        self as i32
+    }
+
+    /// What the MJCF element names its object by.
+    pub fn target(self) -> SensorTarget {
+        use SensorType::*;
+        match self {
+            Touch | Accelerometer | Velocimeter | Gyro | Force | Torque | Magnetometer => SensorTarget::Site,
+            JointPos | JointVel | JointActuatorFrc | BallQuat | BallAngVel | JointLimitPos | JointLimitVel | JointLimitFrc => {
+                SensorTarget::Joint
+            }
+            TendonPos | TendonVel | TendonActuatorFrc | TendonLimitPos | TendonLimitVel | TendonLimitFrc => SensorTarget::Tendon,
+            ActuatorPos | ActuatorVel | ActuatorFrc => SensorTarget::Actuator,
+            SubtreeCom | SubtreeLinVel | SubtreeAngMom => SensorTarget::Body,
+            FramePos | FrameQuat | FrameXAxis | FrameYAxis | FrameZAxis | FrameLinVel | FrameAngVel | FrameLinAcc | FrameAngAcc => {
+                SensorTarget::Frame
+            }
+            Clock => SensorTarget::None,
+        }
+    }
+
+    /// Number of `sensordata` values (MuJoCo's `sensor_dim`).
+    pub fn dim(self) -> usize {
+        use SensorType::*;
+        match self {
+            Touch | JointPos | JointVel | TendonPos | TendonVel | ActuatorPos | ActuatorVel | ActuatorFrc | JointActuatorFrc
+            | TendonActuatorFrc | JointLimitPos | JointLimitVel | JointLimitFrc | TendonLimitPos | TendonLimitVel | TendonLimitFrc
+            | Clock => 1,
+            BallQuat | FrameQuat => 4,
+            _ => 3,
+        }
+    }
+
+    /// What the values are (MuJoCo's `sensor_datatype`): it decides how a cutoff applies.
+    pub fn datatype(self) -> SensorDataType {
+        use SensorType::*;
+        match self {
+            Touch => SensorDataType::Positive,
+            FrameXAxis | FrameYAxis | FrameZAxis => SensorDataType::Axis,
+            BallQuat | FrameQuat => SensorDataType::Quaternion,
+            _ => SensorDataType::Real,
+        }
+    }
+
+    /// The stage after which the values can be computed (MuJoCo's `sensor_needstage`).
+    pub fn stage(self) -> SensorStage {
+        use SensorType::*;
+        match self {
+            Magnetometer | JointPos | TendonPos | ActuatorPos | BallQuat | JointLimitPos | TendonLimitPos | FramePos | FrameQuat
+            | FrameXAxis | FrameYAxis | FrameZAxis | SubtreeCom | Clock => SensorStage::Pos,
+            Velocimeter | Gyro | JointVel | TendonVel | ActuatorVel | BallAngVel | JointLimitVel | TendonLimitVel | FrameLinVel
+            | FrameAngVel | SubtreeLinVel | SubtreeAngMom => SensorStage::Vel,
+            Touch | Accelerometer | Force | Torque | ActuatorFrc | JointActuatorFrc | TendonActuatorFrc | JointLimitFrc
+            | TendonLimitFrc | FrameLinAcc | FrameAngAcc => SensorStage::Acc,
+        }
+    }
+
+    /// Whether the type reads a joint's or tendon's limit row (so needs a limited one).
+    pub fn reads_limit(self) -> bool {
+        use SensorType::*;
+        matches!(self, JointLimitPos | JointLimitVel | JointLimitFrc | TendonLimitPos | TendonLimitVel | TendonLimitFrc)
+    }
+
+    /// Whether MuJoCo takes a reference frame (`reftype`, `refname`) for this type.
+    pub fn takes_reference(self) -> bool {
+        use SensorType::*;
+        matches!(self, FramePos | FrameQuat | FrameXAxis | FrameYAxis | FrameZAxis | FrameLinVel | FrameAngVel)
+    }
+}
+
+/// What a sensor's values are (MuJoCo's `mjtDataType`, same codes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SensorDataType {
+    /// Any real values: a cutoff clamps both sides.
+    Real = 0,
+    /// Non-negative values (touch): a cutoff clamps from above.
+    Positive = 1,
+    /// A unit 3-vector: never clamped.
+    Axis = 2,
+    /// A unit quaternion: never clamped.
+    Quaternion = 3,
+}
+
+/// The stage a sensor's values need (MuJoCo's `mjtStage`, same codes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum SensorStage {
+    Pos = 1,
+    Vel = 2,
+    Acc = 3,
+}
+
+/// The kind of object a sensor reads (MuJoCo's `mjtObj`, the kinds
+/// sensors take in mxt); the discriminant is MuJoCo's code.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjType {
+    /// No object (`mjOBJ_UNKNOWN`).
+    #[default]
+    Unknown = 0,
+    /// A body's inertial frame (`objtype="body"`).
+    Body = 1,
+    /// A body's own frame (`objtype="xbody"`).
+    XBody = 2,
+    Joint = 3,
+    Geom = 5,
+    Site = 6,
+    Tendon = 18,
+    Actuator = 19,
+}
+
+impl ObjType {
+    /// The frame objects of `objtype`/`reftype` (cameras are dropped by the reader, so not here).
+    pub const FRAMES: [(&'static str, ObjType); 4] =
+        [("body", ObjType::Body), ("xbody", ObjType::XBody), ("geom", ObjType::Geom), ("site", ObjType::Site)];
+
+    /// The MJCF keyword of a frame object.
+    pub fn keyword(self) -> &'static str {
+        match self {
+            ObjType::Unknown => "unknown",
+            ObjType::Body => "body",
+            ObjType::XBody => "xbody",
+            ObjType::Joint => "joint",
+            ObjType::Geom => "geom",
+            ObjType::Site => "site",
+            ObjType::Tendon => "tendon",
+            ObjType::Actuator => "actuator",
+        }
+    }
+
+    /// MuJoCo's `mjtObj` code.
+    pub fn code(self) -> i32 {
+        self as i32
+    }
+}
+
+/// One `<sensor>` child. Its values go to `sensordata` at the stage its
+/// type needs (docs/sim.md, "Sensors"). `user` data is not kept.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sensor {
+    /// Empty when unnamed.
+    pub name: String,
+    pub kind: SensorType,
+    /// What `objname` names (`Unknown` for `clock`).
+    pub objtype: ObjType,
+    pub objname: String,
+    /// The reference frame of frame sensors (`Unknown`: the world).
+    pub reftype: ObjType,
+    pub refname: String,
+    /// Stored only: MuJoCo does not add noise in its step either.
+    pub noise: f64,
+    /// Positive: values are clamped to `[-cutoff, cutoff]` (`[.., cutoff]`
+    /// for touch); 0 = off. Quaternions and axes are never clamped.
+    pub cutoff: f64,
+}
+
+impl Sensor {
+    /// A sensor of `kind` on object `objname` of `objtype`, MuJoCo's defaults otherwise.
+    pub fn new(kind: SensorType, objtype: ObjType, objname: impl Into<String>) -> Self {
+        Self {
+            name: String::new(),
+            kind,
+            objtype,
+            objname: objname.into(),
+            reftype: ObjType::Unknown,
+            refname: String::new(),
+            noise: 0.0,
+            cutoff: 0.0,
+        }
+    }
+}
+
+/// One `<keyframe><key>`: a state to reset to. Each vector holds what the
+/// file gives: empty or shorter than the model's size means the rest comes
+/// from the model's defaults (`qpos0`, zeros, the mocap bodies' poses), as
+/// MuJoCo fills it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Keyframe {
+    /// Empty when unnamed.
+    pub name: String,
+    pub time: f64,
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+    pub act: Vec<f64>,
+    pub ctrl: Vec<f64>,
+    pub mpos: Vec<f64>,
+    pub mquat: Vec<f64>,
+}
+
 impl Scene {
     /// An empty scene: the world body only, MuJoCo's default options.
     pub fn new(model: impl Into<String>) -> Self {
@@ -745,6 +1098,8 @@ impl Scene {
             actuators: Vec::new(),
             excludes: Vec::new(),
             pairs: Vec::new(),
+            sensors: Vec::new(),
+            keyframes: Vec::new(),
             task: None,
         }
     }

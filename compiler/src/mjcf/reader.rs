@@ -25,7 +25,8 @@ use crate::compiled;
 use crate::error::{Error, Result};
 use crate::scene::{
     Body, CompilerSettings, Cone, EqualityKind, Exclude, Flags, GeomType, InertiaFromGeom, Inertial, Integrator, Jacobian, Joint,
-    JointType, Quat, Scene, SimOptions, Solver, TendonJoint, TrnType, Vec3,
+    JointType, Keyframe, ObjType, Quat, Scene, Sensor, SensorDataType, SensorTarget, SensorType, SimOptions, Solver, TendonJoint, TrnType,
+    Vec3,
 };
 use crate::task::Task;
 use mxt_math as math;
@@ -47,6 +48,16 @@ pub(crate) const MAX_BODIES: usize = 10_000;
 
 /// Joints, geoms, sites, actuators, contact pairs and excludes accepted, together.
 pub(crate) const MAX_OBJECTS: usize = 100_000;
+/// Most numbers all keyframes may hold once expanded to full states (128 MiB of f64).
+const MAX_KEY_NUMBERS: usize = 1 << 24;
+
+/// The vector sizes of a keyframe.
+struct KeySizes {
+    nq: usize,
+    nv: usize,
+    nu: usize,
+    nmocap: usize,
+}
 
 /// `<default>` classes accepted (each holds a full set of defaults).
 pub(crate) const MAX_CLASSES: usize = 10_000;
@@ -78,6 +89,7 @@ pub(super) fn read(xml: &str, file: &str) -> Result<Scene> {
         planes: Vec::new(),
         actuator_joints: Vec::new(),
         objects: 0,
+        nkey: 0,
     };
     r.scene.option = SimOptions::default();
     r.run()?;
@@ -190,6 +202,8 @@ struct Names {
     tendon: HashSet<String>,
     equality: HashSet<String>,
     actuator: HashSet<String>,
+    sensor: HashSet<String>,
+    key: HashSet<String>,
 }
 
 fn claim(set: &mut HashSet<String>, name: &str, kind: &str, el: &El) -> Result<()> {
@@ -217,6 +231,8 @@ struct Reader<'a> {
     actuator_joints: Vec<(El<'a>, String)>,
     /// Object elements read so far (see [`MAX_OBJECTS`]).
     objects: usize,
+    /// `<size nkey>`: keyframes the model has at least.
+    nkey: usize,
 }
 
 impl<'a> Reader<'a> {
@@ -252,9 +268,10 @@ impl<'a> Reader<'a> {
         let top = self.children(root)?;
         for el in &top {
             match el.tag() {
-                "compiler" | "option" | "size" | "default" | "custom" | "worldbody" | "contact" | "tendon" | "equality" | "actuator" => {}
-                // Rendering, sensing and initial states: no effect on the model's dynamics.
-                "asset" | "visual" | "statistic" | "sensor" | "keyframe" => {}
+                "compiler" | "option" | "size" | "default" | "custom" | "worldbody" | "contact" | "tendon" | "equality" | "actuator"
+                | "sensor" | "keyframe" => {}
+                // Rendering: no effect on the model's dynamics.
+                "asset" | "visual" | "statistic" => {}
                 "deformable" | "extension" => {
                     if let Some(c) = el.node.children().find(|n| n.is_element()) {
                         let c = El { node: c, ..*el };
@@ -303,7 +320,31 @@ impl<'a> Reader<'a> {
         for el in of("actuator") {
             self.read_actuators(el)?;
         }
-        self.late_checks()
+        self.late_checks()?;
+        for el in of("sensor") {
+            self.read_sensors(el)?;
+        }
+        for el in of("keyframe") {
+            self.read_keyframes(el)?;
+        }
+        // `<size nkey>` asks for at least that many keyframes; MuJoCo adds default ones.
+        while self.scene.keyframes.len() < self.nkey {
+            self.scene.keyframes.push(Keyframe::default());
+        }
+        // Each keyframe becomes a full state in the simulator's model.
+        let z = self.key_sizes();
+        let numbers = self.scene.keyframes.len().saturating_mul(1 + z.nq + z.nv + z.nu + 7 * z.nmocap);
+        if numbers > MAX_KEY_NUMBERS {
+            let n = self.scene.keyframes.len();
+            return Err(root.err(
+                None,
+                format!(
+                    "{n} keyframes (<size nkey>, <key>) of {} numbers each: more than mxt's limit of {MAX_KEY_NUMBERS} numbers",
+                    numbers / n.max(1)
+                ),
+            ));
+        }
+        Ok(())
     }
 
     fn read_compiler(&mut self, el: El<'a>) -> Result<()> {
@@ -499,10 +540,9 @@ impl<'a> Reader<'a> {
 
     fn read_size(&mut self, el: El<'a>) -> Result<()> {
         el.check(
-            &["njmax", "nconmax", "nstack", "memory"],
-            // Keyframe and user-data sizes: keyframes and user data are dropped.
+            &["njmax", "nconmax", "nstack", "memory", "nkey"],
+            // User-data sizes: user data is dropped.
             &[
-                "nkey",
                 "nuserdata",
                 "nuser_body",
                 "nuser_jnt",
@@ -525,6 +565,10 @@ impl<'a> Reader<'a> {
         }
         if let Some(v) = el.int_in::<i64>("nstack", -1, hi)? {
             s.nstack = Some(v);
+        }
+        // Each keyframe holds a full state, so the count is bounded like other objects.
+        if let Some(v) = el.int_in::<usize>("nkey", 0, MAX_OBJECTS as i64)? {
+            self.nkey = v;
         }
         if el.has("memory") && (el.has("njmax") || s.njmax.is_some()) {
             return Err(el.err(Some("memory"), "at most one of 'memory', 'njmax' can be specified"));
@@ -1148,6 +1192,205 @@ impl<'a> Reader<'a> {
             self.scene.actuators.push(a);
         }
         Ok(())
+    }
+
+    /// `<sensor>`: the types mxt simulates (docs/sim.md, "Sensors"), each
+    /// naming its object as MuJoCo's schema says; the others are refused by name.
+    fn read_sensors(&mut self, el: El<'a>) -> Result<()> {
+        el.check(&[], &[])?;
+        for c in self.children(el)? {
+            self.count_object(&c)?;
+            let Some(kind) = SensorType::from_keyword(c.tag()) else {
+                return Err(match c.tag() {
+                    t @ ("rangefinder" | "camprojection" | "geomdist" | "geomnormal" | "geomfromto" | "insidesite" | "contact"
+                    | "tactile" | "e_potential" | "e_kinetic" | "user" | "plugin") => {
+                        c.err(None, format!("<{t}> sensors are not supported by mxt"))
+                    }
+                    t => c.err(None, format!("unknown element <{t}> in <sensor>")),
+                });
+            };
+            let target = kind.target();
+            let object_attrs: &[&str] = match target {
+                SensorTarget::Site => &["site"],
+                SensorTarget::Joint => &["joint"],
+                SensorTarget::Tendon => &["tendon"],
+                SensorTarget::Actuator => &["actuator"],
+                SensorTarget::Body => &["body"],
+                SensorTarget::Frame if kind.takes_reference() => &["objtype", "objname", "reftype", "refname"],
+                SensorTarget::Frame => &["objtype", "objname"],
+                SensorTarget::None => &[],
+            };
+            let common = ["name", "noise", "cutoff", "nsample", "interp", "delay", "interval"];
+            c.check(&[&common[..], object_attrs].concat(), &["user"])?;
+            // Sensor history and sampling intervals change what sensordata holds at each step.
+            for (attr, default) in [("nsample", "0"), ("interp", "zoh"), ("delay", "0"), ("interval", "0")] {
+                if let Some(v) = c.get(attr) {
+                    let is_default = v.trim() == default || v.split_ascii_whitespace().all(|t| t.parse::<f64>() == Ok(0.0));
+                    if !is_default {
+                        return Err(
+                            c.err(Some(attr), "sensor history and sampling (nsample, interp, delay, interval) are not supported by mxt")
+                        );
+                    }
+                }
+            }
+            let mut s = Sensor::new(kind, ObjType::Unknown, "");
+            s.name = c.get("name").unwrap_or_default().to_string();
+            claim(&mut self.names.sensor, &s.name, "sensor", &c)?;
+            for (attr, dst) in [("noise", &mut s.noise), ("cutoff", &mut s.cutoff)] {
+                if let Some(v) = c.f64(attr)? {
+                    if v < 0.0 {
+                        return Err(c.err(Some(attr), format!("negative {attr} in sensor")));
+                    }
+                    *dst = v;
+                }
+            }
+            // Clamping a unit vector or quaternion would denormalize it; MuJoCo refuses it too.
+            if s.cutoff > 0.0 && matches!(kind.datatype(), SensorDataType::Axis | SensorDataType::Quaternion) {
+                return Err(
+                    c.err(Some("cutoff"), format!("cutoff applied to <{}>, whose values are a unit axis or quaternion", kind.keyword()))
+                );
+            }
+            let required = |a: &str| c.get(a).ok_or_else(|| c.err(Some(a), "missing required attribute"));
+            match target {
+                SensorTarget::Site => (s.objtype, s.objname) = (ObjType::Site, required("site")?.to_string()),
+                SensorTarget::Joint => (s.objtype, s.objname) = (ObjType::Joint, required("joint")?.to_string()),
+                SensorTarget::Tendon => (s.objtype, s.objname) = (ObjType::Tendon, required("tendon")?.to_string()),
+                SensorTarget::Actuator => (s.objtype, s.objname) = (ObjType::Actuator, required("actuator")?.to_string()),
+                SensorTarget::Body => (s.objtype, s.objname) = (ObjType::Body, required("body")?.to_string()),
+                SensorTarget::Frame => {
+                    s.objtype = self.frame_objtype(&c, "objtype")?.ok_or_else(|| c.err(Some("objtype"), "missing required attribute"))?;
+                    s.objname = required("objname")?.to_string();
+                    match (c.has("reftype"), c.has("refname")) {
+                        (false, false) => {}
+                        (true, true) => {
+                            s.reftype = self.frame_objtype(&c, "reftype")?.unwrap_or_default();
+                            s.refname = required("refname")?.to_string();
+                        }
+                        _ => return Err(c.err(Some("reftype"), "attributes 'reftype' and 'refname' must be given together")),
+                    }
+                }
+                SensorTarget::None => {}
+            }
+            let attr = match target {
+                SensorTarget::Frame => "objname",
+                SensorTarget::Site => "site",
+                SensorTarget::Joint => "joint",
+                SensorTarget::Tendon => "tendon",
+                SensorTarget::Actuator => "actuator",
+                SensorTarget::Body => "body",
+                SensorTarget::None => "",
+            };
+            if target != SensorTarget::None {
+                self.check_sensor_object(&c, attr, kind, s.objtype, &s.objname)?;
+            }
+            if s.reftype != ObjType::Unknown {
+                self.check_sensor_object(&c, "refname", kind, s.reftype, &s.refname)?;
+            }
+            self.scene.sensors.push(s);
+        }
+        Ok(())
+    }
+
+    /// `objtype`/`reftype`: a body, body frame, geom or site (cameras are dropped, so refused here).
+    fn frame_objtype(&self, c: &El<'a>, attr: &str) -> Result<Option<ObjType>> {
+        if c.get(attr) == Some("camera") {
+            return Err(c.err(Some(attr), "camera frames are not supported by mxt (cameras are dropped)"));
+        }
+        c.keyword(attr, &ObjType::FRAMES)
+    }
+
+    /// The sensor's object (or reference) must exist and be of a kind the sensor takes.
+    fn check_sensor_object(&self, c: &El<'a>, attr: &str, kind: SensorType, objtype: ObjType, name: &str) -> Result<()> {
+        let known = match objtype {
+            ObjType::Site => self.names.site.contains(name),
+            ObjType::Joint => self.names.joint.contains(name),
+            ObjType::Tendon => self.names.tendon.contains(name),
+            ObjType::Actuator => self.names.actuator.contains(name),
+            ObjType::Body | ObjType::XBody => self.names.body.contains(name),
+            ObjType::Geom => self.names.geom.contains(name),
+            ObjType::Unknown => false,
+        };
+        if !known {
+            return Err(c.err(Some(attr), format!("unknown {} '{}'", objtype.keyword(), attrs::shown(name))));
+        }
+        let limit_sensor = kind.reads_limit();
+        if objtype == ObjType::Joint {
+            let Some(joint) = self.scene.joints().find(|(_, j)| j.name == name).map(|(_, j)| j) else { return Ok(()) };
+            let ball = matches!(kind, SensorType::BallQuat | SensorType::BallAngVel);
+            match joint.kind {
+                JointType::Ball if ball => {}
+                JointType::Hinge | JointType::Slide if !ball => {}
+                // Limit sensors read the joint's limit row, which ball joints have too.
+                JointType::Ball if limit_sensor => {}
+                k => {
+                    let want = if ball { "ball" } else { "slide or hinge" };
+                    return Err(
+                        c.err(Some(attr), format!("joint '{}' is {k:?}; <{}> takes a {want} joint", attrs::shown(name), kind.keyword()))
+                    );
+                }
+            }
+            if limit_sensor && !joint.limited {
+                return Err(
+                    c.err(Some(attr), format!("joint '{}' is not limited; <{}> reads its limit", attrs::shown(name), kind.keyword()))
+                );
+            }
+        }
+        if objtype == ObjType::Tendon && limit_sensor && self.scene.tendons.iter().any(|t| t.name == name && !t.limited) {
+            return Err(c.err(Some(attr), format!("tendon '{}' is not limited; <{}> reads its limit", attrs::shown(name), kind.keyword())));
+        }
+        Ok(())
+    }
+
+    /// `<keyframe><key>`: each vector given is exactly the model's size (an
+    /// absent or empty one is MuJoCo's default, filled by the simulator).
+    fn read_keyframes(&mut self, el: El<'a>) -> Result<()> {
+        el.check(&[], &[])?;
+        let sizes = self.key_sizes();
+        for c in self.children(el)? {
+            self.count_object(&c)?;
+            if c.tag() != "key" {
+                return Err(c.err(None, format!("unknown element <{}> in <keyframe>", c.tag())));
+            }
+            c.check(&["name", "time", "qpos", "qvel", "act", "ctrl", "mpos", "mquat", "plastic"], &[])?;
+            let mut k = Keyframe { name: c.get("name").unwrap_or_default().to_string(), ..Keyframe::default() };
+            claim(&mut self.names.key, &k.name, "key", &c)?;
+            k.time = c.f64("time")?.unwrap_or(0.0);
+            let mut plastic = Vec::new();
+            for (attr, dst, n) in [
+                ("qpos", &mut k.qpos, sizes.nq),
+                ("qvel", &mut k.qvel, sizes.nv),
+                ("act", &mut k.act, 0),
+                ("ctrl", &mut k.ctrl, sizes.nu),
+                ("mpos", &mut k.mpos, 3 * sizes.nmocap),
+                ("mquat", &mut k.mquat, 4 * sizes.nmocap),
+                ("plastic", &mut plastic, 0),
+            ] {
+                let what = match attr {
+                    "qpos" => format!("nq = {n}"),
+                    "qvel" => format!("nv = {n}"),
+                    "ctrl" => format!("nu = {n}"),
+                    "mpos" => format!("3 per mocap body, {n}"),
+                    "mquat" => format!("4 per mocap body, {n}"),
+                    // mxt has no actuator activations (dyntype none only) and no plasticity.
+                    _ => "the model has none".to_string(),
+                };
+                if let Some(v) = c.exact_or_empty(attr, n, &what)? {
+                    *dst = v;
+                }
+            }
+            self.scene.keyframes.push(k);
+        }
+        Ok(())
+    }
+
+    /// The sizes a keyframe's vectors take.
+    fn key_sizes(&self) -> KeySizes {
+        KeySizes {
+            nq: self.scene.joints().map(|(_, j)| j.kind.nq()).sum(),
+            nv: self.scene.joints().map(|(_, j)| j.kind.nv()).sum(),
+            nu: self.scene.actuators.len(),
+            nmocap: self.scene.bodies.iter().filter(|b| b.mocap).count(),
+        }
     }
 
     /// Checks that need the whole body tree.

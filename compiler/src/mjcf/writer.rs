@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use super::{fmt_f64, TASK_TEXT_NAME};
 use crate::scene::{
     Actuator, BiasType, Body, Cone, ContactPair, DynType, Equality, Exclude, Flags, GainType, Geom, InertiaFromGeom, Integrator, Jacobian,
-    Joint, JointType, Scene, Site, Solver, Tendon,
+    Joint, JointType, Keyframe, ObjType, Scene, Sensor, SensorTarget, Site, Solver, Tendon,
 };
 
 /// One element's opening tag under construction.
@@ -155,6 +155,20 @@ pub(super) fn write(scene: &Scene) -> String {
             write_exclude(e, &mut out);
         }
         close(&mut out, 1, "contact");
+    }
+    if !scene.sensors.is_empty() {
+        line(&mut out, 1, "<sensor>");
+        for sensor in &scene.sensors {
+            write_sensor(sensor, &mut out);
+        }
+        close(&mut out, 1, "sensor");
+    }
+    if !scene.keyframes.is_empty() {
+        line(&mut out, 1, "<keyframe>");
+        for k in &scene.keyframes {
+            write_key(k, &mut out);
+        }
+        close(&mut out, 1, "keyframe");
     }
     close(&mut out, 0, "mujoco");
     out
@@ -499,6 +513,34 @@ fn write_pair(p: &ContactPair, out: &mut String) {
         .num("margin", p.margin)
         .num("gap", p.gap)
         .empty(out, 2);
+}
+
+fn write_sensor(s: &Sensor, out: &mut String) {
+    let mut t = Tag::new(s.kind.keyword()).name(&s.name);
+    t = match s.kind.target() {
+        SensorTarget::Site => t.attr("site", &s.objname),
+        SensorTarget::Joint => t.attr("joint", &s.objname),
+        SensorTarget::Tendon => t.attr("tendon", &s.objname),
+        SensorTarget::Actuator => t.attr("actuator", &s.objname),
+        SensorTarget::Body => t.attr("body", &s.objname),
+        SensorTarget::Frame => t.attr("objtype", s.objtype.keyword()).attr("objname", &s.objname),
+        SensorTarget::None => t,
+    };
+    if s.reftype != ObjType::Unknown {
+        t = t.attr("reftype", s.reftype.keyword()).attr("refname", &s.refname);
+    }
+    t.num("noise", s.noise).num("cutoff", s.cutoff).empty(out, 2);
+}
+
+/// A keyframe's vectors as given (MuJoCo fills the rest from the model's defaults).
+fn write_key(k: &Keyframe, out: &mut String) {
+    let mut t = Tag::new("key").name(&k.name).num("time", k.time);
+    for (attr, v) in [("qpos", &k.qpos), ("qvel", &k.qvel), ("act", &k.act), ("ctrl", &k.ctrl), ("mpos", &k.mpos), ("mquat", &k.mquat)] {
+        if !v.is_empty() {
+            t = t.vec(attr, v);
+        }
+    }
+    t.empty(out, 2);
 }
 
 fn write_exclude(e: &Exclude, out: &mut String) {

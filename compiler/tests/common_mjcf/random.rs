@@ -378,5 +378,91 @@ pub fn random_scene(seed: u64) -> Scene {
     if r.coin(0.5) {
         s.task = Some(random_task(&mut r, &names[1..]));
     }
+    // Sensors and keyframes draw from their own stream, so the rest of each
+    // seed's scene is as it was before they existed.
+    random_sensors_and_keys(&mut Rng::new(seed ^ 0x5e45_0b5e_47ee_d001), &mut s);
     s
+}
+
+/// Sensors of every type on the scene's named objects, and keyframes of the
+/// scene's sizes.
+fn random_sensors_and_keys(r: &mut Rng, s: &mut Scene) {
+    let sites: Vec<String> = s.bodies.iter().flat_map(|b| b.sites.iter().map(|x| x.name.clone())).filter(|n| !n.is_empty()).collect();
+    let geoms: Vec<String> = s.bodies.iter().flat_map(|b| b.geoms.iter().map(|g| g.name.clone())).filter(|n| !n.is_empty()).collect();
+    let bodies: Vec<String> = s.bodies.iter().map(|b| b.name.clone()).collect();
+    let joints: Vec<(String, JointType, bool)> = s.joints().map(|(_, j)| (j.name.clone(), j.kind, j.limited)).collect();
+    let tendons: Vec<(String, bool)> = s.tendons.iter().filter(|t| !t.name.is_empty()).map(|t| (t.name.clone(), t.limited)).collect();
+    let actuators: Vec<String> = s.actuators.iter().map(|a| a.name.clone()).collect();
+    let pick = |r: &mut Rng, v: &[String]| v[r.below(v.len())].clone();
+    for k in 0..r.below(12) {
+        let kind = SensorType::ALL[r.below(SensorType::ALL.len())];
+        let mut sensor = Sensor::new(kind, ObjType::Unknown, "");
+        let object = match kind.target() {
+            SensorTarget::Site if !sites.is_empty() => Some((ObjType::Site, pick(r, &sites))),
+            SensorTarget::Body => Some((ObjType::Body, pick(r, &bodies))),
+            SensorTarget::Actuator if !actuators.is_empty() => Some((ObjType::Actuator, pick(r, &actuators))),
+            SensorTarget::Joint => {
+                let ok: Vec<String> = joints
+                    .iter()
+                    .filter(|(_, t, limited)| match kind {
+                        SensorType::BallQuat | SensorType::BallAngVel => *t == JointType::Ball,
+                        _ if kind.reads_limit() => *limited && matches!(t, JointType::Hinge | JointType::Slide | JointType::Ball),
+                        _ => matches!(t, JointType::Hinge | JointType::Slide),
+                    })
+                    .map(|(n, _, _)| n.clone())
+                    .collect();
+                (!ok.is_empty()).then(|| (ObjType::Joint, pick(r, &ok)))
+            }
+            SensorTarget::Tendon => {
+                let ok: Vec<String> = tendons.iter().filter(|(_, l)| *l || !kind.reads_limit()).map(|(n, _)| n.clone()).collect();
+                (!ok.is_empty()).then(|| (ObjType::Tendon, pick(r, &ok)))
+            }
+            SensorTarget::Frame => {
+                let (t, pool) = random_frame(r, &sites, &geoms, &bodies);
+                Some((t, pick(r, pool)))
+            }
+            SensorTarget::None => Some((ObjType::Unknown, String::new())),
+            _ => None,
+        };
+        let Some((objtype, objname)) = object else { continue };
+        (sensor.objtype, sensor.objname) = (objtype, objname);
+        if kind.takes_reference() && r.coin(0.4) {
+            let (t, pool) = random_frame(r, &sites, &geoms, &bodies);
+            (sensor.reftype, sensor.refname) = (t, pick(r, pool));
+        }
+        if r.coin(0.5) {
+            sensor.name = format!("sensor{k}");
+        }
+        sensor.noise = if r.coin(0.3) { r.range(0.0, 0.1) } else { 0.0 };
+        let clampable = !matches!(kind.datatype(), SensorDataType::Axis | SensorDataType::Quaternion);
+        sensor.cutoff = if clampable && r.coin(0.3) { r.range(0.1, 5.0) } else { 0.0 };
+        s.sensors.push(sensor);
+    }
+    let nq: usize = s.joints().map(|(_, j)| j.kind.nq()).sum();
+    let nv: usize = s.joints().map(|(_, j)| j.kind.nv()).sum();
+    let nmocap = s.bodies.iter().filter(|b| b.mocap).count();
+    let nu = s.actuators.len();
+    for k in 0..r.below(3) {
+        let mut key = Keyframe { name: if r.coin(0.5) { format!("key{k}") } else { String::new() }, ..Keyframe::default() };
+        key.time = if r.coin(0.5) { r.range(0.0, 2.0) } else { 0.0 };
+        let mut vector =
+            |r: &mut Rng, n: usize| if n > 0 && r.coin(0.6) { (0..n).map(|_| r.range(-1.0, 1.0)).collect() } else { Vec::new() };
+        key.qpos = vector(r, nq);
+        key.qvel = vector(r, nv);
+        key.ctrl = vector(r, nu);
+        key.mpos = vector(r, 3 * nmocap);
+        key.mquat = vector(r, 4 * nmocap);
+        s.keyframes.push(key);
+    }
+}
+
+/// A frame object type and the names of that type (sites and geoms only
+/// where the scene has named ones; bodies always).
+fn random_frame<'a>(r: &mut Rng, sites: &'a [String], geoms: &'a [String], bodies: &'a [String]) -> (ObjType, &'a [String]) {
+    match r.below(4) {
+        0 if !sites.is_empty() => (ObjType::Site, sites),
+        1 if !geoms.is_empty() => (ObjType::Geom, geoms),
+        2 => (ObjType::XBody, bodies),
+        _ => (ObjType::Body, bodies),
+    }
 }

@@ -121,6 +121,19 @@ impl<'a> El<'a> {
         Ok(true)
     }
 
+    /// Exactly `n` numbers (`what` says where the size comes from), or
+    /// none: MuJoCo takes an empty value as absent.
+    pub fn exact_or_empty(&self, name: &str, n: usize, what: &str) -> Result<Option<Vec<f64>>> {
+        let Some(v) = self.get(name) else { return Ok(None) };
+        let expected = || format!("expected {n} numbers ({what})");
+        let got = self.numbers(name, v, n, &expected())?;
+        match got.len() {
+            0 => Ok(None),
+            k if k == n => Ok(Some(got)),
+            k => Err(self.err(Some(name), format!("{}, got {k}", expected()))),
+        }
+    }
+
     pub fn int(&self, name: &str) -> Result<Option<i64>> {
         let Some(v) = self.get(name) else { return Ok(None) };
         v.trim().parse::<i64>().map(Some).map_err(|_| self.err(Some(name), format!("bad integer '{}'", shown(v))))

@@ -1,0 +1,16 @@
+<mujoco>
+  <worldbody>
+    <body name="a">
+      <joint name="hinge" type="hinge"/>
+      <joint name="ball" type="ball"/>
+      <geom type="sphere" size="0.1"/>
+      <site name="tip"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="m" joint="hinge"/>
+  </actuator>
+  <keyframe>
+    <key qpos="0 1 0 0"/>
+  </keyframe>
+</mujoco>
