@@ -625,6 +625,7 @@ impl Reference for Loaded<'_> {
             efc_R: row("efc_R"),
             efc_D: row("efc_D"),
             efc_aref: row("efc_aref"),
+            efc_force: row("efc_force"),
         })
     }
 }

@@ -63,6 +63,8 @@ pub struct RefEfc {
     pub efc_R: Vec<f64>,
     pub efc_D: Vec<f64>,
     pub efc_aref: Vec<f64>,
+    /// The solver's forces (empty from a reference that does not report them).
+    pub efc_force: Vec<f64>,
 }
 
 /// Contacts and constraint rows of mxt (`fwd_position`, `fwd_velocity`
@@ -72,7 +74,6 @@ pub struct RefEfc {
 /// dist, pos, frame) and `constraint` (rows count, efc_J, efc_pos, efc_R,
 /// efc_D, efc_aref); a count mismatch is an infinite error.
 pub fn compare_constraints(m: &Model, d: &mut Data, r: &mut dyn Reference, state: &State) -> Result<Vec<Row>, String> {
-    use mxt_sim::efc::ConstraintType;
     state.send(r)?;
     r.call("mj_forward", 1)?;
     let theirs = r.contacts()?;
@@ -83,18 +84,7 @@ pub fn compare_constraints(m: &Model, d: &mut Data, r: &mut dyn Reference, state
     let ours = d.contact.as_slice();
     let nv = m.nv;
     let mut rows = Vec::new();
-    // Contact i of the reference -> ours, by geom pair and order within it.
-    let mut matched = Vec::with_capacity(theirs.len());
-    let mut count: BTreeMap<[usize; 2], (usize, usize)> = BTreeMap::new();
-    for c in ours {
-        count.entry(c.geom).or_default().0 += 1;
-    }
-    for c in &theirs {
-        let e = count.entry(c.geom).or_default();
-        matched.push(ours.iter().enumerate().filter(|(_, x)| x.geom == c.geom).map(|(i, _)| i).nth(e.1));
-        e.1 += 1;
-    }
-    let same_count = count.values().all(|(a, b)| a == b);
+    let (matched, same_count) = match_contacts(d, &theirs);
     rows.push(Row { stage: "collision", field: "contacts per pair", max_rel_err: if same_count { 0.0 } else { f64::INFINITY } });
     let (mut ed, mut ep, mut ef) = (0.0f64, 0.0f64, 0.0f64);
     for (c, k) in theirs.iter().zip(&matched) {
@@ -108,7 +98,51 @@ pub fn compare_constraints(m: &Model, d: &mut Data, r: &mut dyn Reference, state
     rows.push(Row { stage: "collision", field: "pos", max_rel_err: ep });
     rows.push(Row { stage: "collision", field: "frame", max_rel_err: ef });
 
-    // Row pairs (reference, ours).
+    let (pairs, ok) = match_rows(d, &efc, &theirs, &matched)?;
+    rows.push(Row { stage: "constraint", field: "rows", max_rel_err: if ok { 0.0 } else { f64::INFINITY } });
+    let gather = |f: &dyn Fn(usize, usize) -> (f64, f64)| {
+        let (a, b): (Vec<f64>, Vec<f64>) = pairs.iter().map(|&(i, j)| f(i, j)).unzip();
+        rel_err(&a, &b)
+    };
+    let e = &d.efc;
+    let their_j = &efc.efc_J;
+    let ej = {
+        let (a, b): (Vec<f64>, Vec<f64>) =
+            pairs.iter().flat_map(|&(i, j)| (0..nv).map(move |k| (e.j_at(j, k), their_j[i * nv + k]))).unzip();
+        rel_err(&a, &b)
+    };
+    rows.push(Row { stage: "constraint", field: "efc_J", max_rel_err: ej });
+    rows.push(Row { stage: "constraint", field: "efc_pos", max_rel_err: gather(&|i, j| (e.efc_pos[j], efc.efc_pos[i])) });
+    rows.push(Row { stage: "constraint", field: "efc_R", max_rel_err: gather(&|i, j| (e.efc_R[j], efc.efc_R[i])) });
+    rows.push(Row { stage: "constraint", field: "efc_D", max_rel_err: gather(&|i, j| (e.efc_D[j], efc.efc_D[i])) });
+    rows.push(Row { stage: "constraint", field: "efc_aref", max_rel_err: gather(&|i, j| (e.efc_aref[j], efc.efc_aref[i])) });
+    Ok(rows)
+}
+
+/// Contact `i` of the reference -> ours, by geom pair and then order within
+/// the pair (MuJoCo's order); and whether every pair has as many contacts
+/// in both.
+fn match_contacts(d: &Data, theirs: &[RefContact]) -> (Vec<Option<usize>>, bool) {
+    let ours = d.contact.as_slice();
+    let mut matched = Vec::with_capacity(theirs.len());
+    let mut count: BTreeMap<[usize; 2], (usize, usize)> = BTreeMap::new();
+    for c in ours {
+        count.entry(c.geom).or_default().0 += 1;
+    }
+    for c in theirs {
+        let e = count.entry(c.geom).or_default();
+        matched.push(ours.iter().enumerate().filter(|(_, x)| x.geom == c.geom).map(|(i, _)| i).nth(e.1));
+        e.1 += 1;
+    }
+    (matched, count.values().all(|(a, b)| a == b))
+}
+
+/// Constraint row pairs (reference, ours): rows by type and id (then order),
+/// contact rows through their contact (`matched`, from [`match_contacts`]);
+/// and whether every row of both sides has its pair.
+fn match_rows(d: &Data, efc: &RefEfc, theirs: &[RefContact], matched: &[Option<usize>]) -> Result<(Vec<(usize, usize)>, bool), String> {
+    use mxt_sim::efc::ConstraintType;
+    let ours = d.contact.as_slice();
     let nefc = efc.efc_type.len();
     let mut pairs = Vec::new();
     let mut ok = true;
@@ -140,23 +174,154 @@ pub fn compare_constraints(m: &Model, d: &mut Data, r: &mut dyn Reference, state
         }
     }
     ok &= pairs.len() == d.efc.nefc && pairs.len() == nefc;
-    rows.push(Row { stage: "constraint", field: "rows", max_rel_err: if ok { 0.0 } else { f64::INFINITY } });
-    let gather = |f: &dyn Fn(usize, usize) -> (f64, f64)| {
-        let (a, b): (Vec<f64>, Vec<f64>) = pairs.iter().map(|&(i, j)| f(i, j)).unzip();
-        rel_err(&a, &b)
+    Ok((pairs, ok))
+}
+
+/// Per value of `sensordata`: whether mxt and the reference define it alike.
+/// Not those of a frame sensor that reads the orientation of a body's
+/// inertial frame (`objtype` body for `framequat` and the axes, `reftype`
+/// body for any) where mxt's `body_iquat` is another rotation than the
+/// reference's: that happens only where two principal moments are equal
+/// (`compare_model` checks the inertia tensor they give), which leaves the
+/// principal axes arbitrary (docs/mjcf.md, "Compiled quantities").
+pub fn sensor_mask(m: &Model, r: &mut dyn Reference) -> Result<Vec<bool>, String> {
+    use mxt_compiler::scene::{ObjType, SensorType};
+    let theirs = r.model(&["body_iquat"])?.remove("body_iquat").ok_or("reference did not return 'body_iquat'")?;
+    let same_frame = |b: usize| {
+        let (a, t) = (&m.body_iquat[4 * b..4 * b + 4], theirs.get(4 * b..4 * b + 4).unwrap_or(&[]));
+        // q and -q are the same rotation.
+        t.len() == 4 && [1.0, -1.0].iter().any(|s| (0..4).all(|k| (a[k] - s * t[k]).abs() <= 1e-9))
     };
-    let e = &d.efc;
-    let their_j = &efc.efc_J;
-    let ej = {
-        let (a, b): (Vec<f64>, Vec<f64>) =
-            pairs.iter().flat_map(|&(i, j)| (0..nv).map(move |k| (e.j_at(j, k), their_j[i * nv + k]))).unzip();
-        rel_err(&a, &b)
+    let mut mask = vec![true; m.nsensordata];
+    for i in 0..m.nsensor {
+        let oriented =
+            matches!(m.sensor_type[i], SensorType::FrameQuat | SensorType::FrameXAxis | SensorType::FrameYAxis | SensorType::FrameZAxis);
+        let arbitrary = (oriented && m.sensor_objtype[i] == ObjType::Body && !same_frame(m.sensor_objid[i].max(0) as usize))
+            || (m.sensor_reftype[i] == ObjType::Body && !same_frame(m.sensor_refid[i].max(0) as usize));
+        if arbitrary {
+            mask[m.sensor_adr[i]..m.sensor_adr[i] + m.sensor_dim[i]].fill(false);
+        }
+    }
+    Ok(mask)
+}
+
+/// Sensor values' error: [`rel_err`] with the denominator floored at
+/// `1e-6` instead of `1e-12`, so that a sensor reading pure rounding noise in
+/// both simulators (a torque of 1e-17 where the forces balance) is judged
+/// absolutely (1e-9 of it is 1e-15) rather than against that noise.
+pub fn sensor_err(a: &[f64], b: &[f64]) -> f64 {
+    err_floor(a, b, 1e-6)
+}
+
+/// [`rel_err`] with the denominator floored at `floor`.
+fn err_floor(a: &[f64], b: &[f64], floor: f64) -> f64 {
+    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    rel_err(a, b) * scale.max(1e-12) / scale.max(floor)
+}
+
+/// The reference's sensor-side fields after `mj_forward`.
+const SENSOR_FIELDS: &[&str] = &["time", "sensordata", "qacc", "subtree_linvel", "subtree_angmom", "cacc", "cfrc_int", "cfrc_ext"];
+
+/// Sensors against the reference after `mj_forward` on `state`, one row
+/// per sensor type (stage `sensors`, the type's keyword as the field):
+///
+/// - position and velocity sensors from mxt's own `forward`;
+/// - acceleration sensors recomputed (`sensor_acc`) after the reference's
+///   `qacc` and constraint forces (rows matched as [`compare_constraints`]
+///   matches them) replace mxt's, so that each is judged on the
+///   reference's inputs rather than on the solver's tolerance;
+/// - `subtree_vel` (`subtree_linvel`, `subtree_angmom`) and
+///   `rne_post_constraint` (`cacc`, `cfrc_int`, `cfrc_ext`) against the
+///   reference's `mj_subtreeVel` and `mj_rnePostConstraint` on the same inputs;
+/// - without constraint rows, also the whole `sensordata` of mxt's `forward`
+///   (stage `forward`).
+///
+/// Values that [`sensor_mask`] leaves out (orientations of an inertial
+/// frame that is arbitrary) are not compared; errors are [`sensor_err`],
+/// those of `cfrc_int` and of force and torque sensors relative to the
+/// largest of their values and of `cfrc_ext` (they are differences of
+/// forces that may cancel). mxt's `time` is set to the reference's.
+///
+/// A constraint row or contact count that differs is an infinite error in
+/// row `constraint rows` (the acceleration rows are then left out).
+pub fn compare_sensors(m: &Model, d: &mut Data, r: &mut dyn Reference, state: &State) -> Result<Vec<Row>, String> {
+    use mxt_compiler::scene::SensorType;
+    state.send(r)?;
+    r.call("mj_forward", 1)?;
+    let sensordata = r.data(&["sensordata"])?.remove("sensordata").ok_or("reference did not return 'sensordata'")?;
+    // (Neither call changes sensordata or the state.)
+    r.call("mj_subtreeVel", 1)?;
+    r.call("mj_rnePostConstraint", 1)?;
+    let f = r.data(SENSOR_FIELDS)?;
+    let get = |name: &str| -> Result<&Vec<f64>, String> { f.get(name).ok_or_else(|| format!("reference did not return '{name}'")) };
+    let constrained = m.has_constraints();
+    let (efc, theirs) = if constrained { (Some(r.efc()?), r.contacts()?) } else { (None, Vec::new()) };
+
+    let mask = sensor_mask(m, r)?;
+    // Interaction forces are sums that cancel (a body resting on contacts
+    // receives none from its parent): they are judged against the largest
+    // external force too, so that the rounding left of a cancellation is
+    // not compared with itself.
+    let force_floor = get("cfrc_ext")?.iter().fold(1e-6f64, |m, x| m.max(x.abs()));
+    let masked = |v: &[f64]| v.iter().zip(&mask).filter(|(_, &k)| k).map(|(x, _)| *x).collect::<Vec<f64>>();
+
+    state.apply(d);
+    // The reference's clock (a state from its rollout has run for a while).
+    d.time = get("time")?.first().copied().unwrap_or(0.0);
+    mxt_sim::forward(m, d);
+    let mut rows = Vec::new();
+    let by_type = |d: &Data, stage: mxt_compiler::scene::SensorStage, rows: &mut Vec<Row>| {
+        for kind in SensorType::ALL {
+            if kind.stage() != stage {
+                continue;
+            }
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for i in (0..m.nsensor).filter(|&i| m.sensor_type[i] == kind && mask[m.sensor_adr[i]]) {
+                let span = m.sensor_adr[i]..m.sensor_adr[i] + m.sensor_dim[i];
+                a.extend_from_slice(&d.sensordata[span.clone()]);
+                b.extend_from_slice(sensordata.get(span).unwrap_or(&[]));
+            }
+            if !a.is_empty() {
+                let floor = if matches!(kind, SensorType::Force | SensorType::Torque) { force_floor } else { 1e-6 };
+                rows.push(Row { stage: "sensors", field: kind.keyword(), max_rel_err: err_floor(&a, &b, floor) });
+            }
+        }
     };
-    rows.push(Row { stage: "constraint", field: "efc_J", max_rel_err: ej });
-    rows.push(Row { stage: "constraint", field: "efc_pos", max_rel_err: gather(&|i, j| (e.efc_pos[j], efc.efc_pos[i])) });
-    rows.push(Row { stage: "constraint", field: "efc_R", max_rel_err: gather(&|i, j| (e.efc_R[j], efc.efc_R[i])) });
-    rows.push(Row { stage: "constraint", field: "efc_D", max_rel_err: gather(&|i, j| (e.efc_D[j], efc.efc_D[i])) });
-    rows.push(Row { stage: "constraint", field: "efc_aref", max_rel_err: gather(&|i, j| (e.efc_aref[j], efc.efc_aref[i])) });
+    let nefc_ref = efc.as_ref().map_or(0, |e| e.efc_type.len());
+    if nefc_ref == 0 && d.efc.nefc == 0 {
+        let (a, b) = (masked(&d.sensordata), if sensordata.len() == mask.len() { masked(&sensordata) } else { sensordata.clone() });
+        rows.push(Row { stage: "forward", field: "sensordata", max_rel_err: sensor_err(&a, &b) });
+    }
+    by_type(d, mxt_compiler::scene::SensorStage::Pos, &mut rows);
+    by_type(d, mxt_compiler::scene::SensorStage::Vel, &mut rows);
+
+    mxt_sim::subtree_vel(m, d);
+    for name in ["subtree_linvel", "subtree_angmom"] {
+        let mine = d.field(name).ok_or_else(|| format!("mxt has no field '{name}'"))?;
+        rows.push(Row { stage: "subtree_vel", field: name, max_rel_err: rel_err(mine, get(name)?) });
+    }
+
+    // The acceleration stage from the reference's accelerations and forces.
+    d.qacc.copy_from_slice(get("qacc")?);
+    if let Some(efc) = &efc {
+        let (matched, same) = match_contacts(d, &theirs);
+        let (pairs, ok) = match_rows(d, efc, &theirs, &matched)?;
+        if !(ok && same) || efc.efc_force.len() != nefc_ref {
+            rows.push(Row { stage: "sensors", field: "constraint rows", max_rel_err: f64::INFINITY });
+            return Ok(rows);
+        }
+        for (i, j) in pairs {
+            d.efc.efc_force[j] = efc.efc_force[i];
+        }
+    }
+    mxt_sim::rne_post_constraint(m, d);
+    for name in ["cacc", "cfrc_int", "cfrc_ext"] {
+        let mine = d.field(name).ok_or_else(|| format!("mxt has no field '{name}'"))?;
+        let err = if name == "cfrc_int" { err_floor(mine, get(name)?, force_floor) } else { rel_err(mine, get(name)?) };
+        rows.push(Row { stage: "rne_post_constraint", field: name, max_rel_err: err });
+    }
+    mxt_sim::sensor_acc(m, d);
+    by_type(d, mxt_compiler::scene::SensorStage::Acc, &mut rows);
     Ok(rows)
 }
 
@@ -258,7 +423,24 @@ pub fn compare_model(m: &Model, r: &mut dyn Reference) -> Result<Vec<Row>, Strin
         ("eq_solref", m.eq_solref.clone()),
         ("eq_solimp", m.eq_solimp.clone()),
         ("eq_data", m.eq_data.clone()),
+        ("site_type", m.site_type.iter().map(|&t| mxt_sim::collision::narrow::type_rank(t) as f64).collect()),
+        ("site_size", m.site_size.clone()),
     ];
+    // The sensor and keyframe fields, by the model's own tables (so a field
+    // added there is compared here).
+    let mut ours = ours;
+    for f in Model::INT_FIELDS.iter().filter(|f| f.name.starts_with("sensor_")) {
+        if let Some(v) = m.int_field(f.name) {
+            ours.push((f.name, v.iter().map(|&x| x as f64).collect()));
+        }
+    }
+    for f in Model::FIELDS.iter().filter(|f| f.name.starts_with("sensor_") || f.name.starts_with("key_")) {
+        if let Some(v) = m.field(f.name) {
+            ours.push((f.name, v.to_vec()));
+        }
+    }
+    ours.push(("nsensordata", vec![m.nsensordata as f64]));
+    ours.push(("nkey", vec![m.nkey as f64]));
     let mut names: Vec<&str> = ours.iter().map(|(n, _)| *n).filter(|n| *n != "body_inertia_tensor").collect();
     names.push("body_iquat");
     let mut theirs = r.model(&names)?;

@@ -9,7 +9,10 @@
 //! spring-length form, damping, friction loss, limits with margins and
 //! solver parameters) with tendon actuators. The tendons draw from their
 //! own random stream, so adding them left the rest of each seed's model
-//! as it was.
+//! as it was. With [`GenOptions::sensors`] and [`GenOptions::keyframes`]
+//! (off by default) models also get sites, sensors of every type mxt
+//! simulates and keyframes, again from their own stream, the rest of the
+//! text unchanged.
 //!
 //! The output is MJCF text, so the same model goes through mxt's MJCF reader
 //! and through MuJoCo's. Same seed and options, same bytes.
@@ -36,6 +39,12 @@ pub struct GenOptions {
     pub gentle: bool,
     /// Add fixed tendons and tendon actuators (off for backends without them).
     pub tendons: bool,
+    /// Add sensors of every type mxt simulates on the model's objects (off
+    /// by default: for backends without sensors, and so that models made
+    /// before sensors existed stay as they were).
+    pub sensors: bool,
+    /// Add keyframes (full or partial states) of the model's sizes.
+    pub keyframes: bool,
 }
 
 impl Default for GenOptions {
@@ -48,6 +57,8 @@ impl Default for GenOptions {
             disable_constraints: true,
             gentle: false,
             tendons: true,
+            sensors: false,
+            keyframes: false,
         }
     }
 }
@@ -59,11 +70,200 @@ pub fn random_mjcf(seed: u64) -> String {
 
 /// A random model.
 pub fn random_mjcf_with(seed: u64, opts: &GenOptions) -> String {
-    Gen { rng: Rng::new(seed), opts: opts.clone(), nbodies: 0, njoints: 0, ngeoms: 0, actuated: Vec::new(), degrees: false }.model(seed)
+    let xml = Gen { rng: Rng::new(seed), opts: opts.clone(), nbodies: 0, njoints: 0, ngeoms: 0, actuated: Vec::new(), degrees: false }
+        .model(seed);
+    with_sensors_and_keys(xml, seed, opts)
 }
 
 /// Seeds the tendons' random stream (xor with the model's seed).
 const TENDON_STREAM: u64 = 0x7e4d_0f1e_d5a1_2b33;
+/// Seeds the sensors' and keyframes' random stream (xor with the model's seed).
+const SENSOR_STREAM: u64 = 0x5e45_0b5e_47ee_d002;
+
+/// `xml` with `<sensor>` and `<keyframe>` sections as `opts` asks, drawn
+/// from their own stream over the objects of the finished model (read back
+/// with mxt's reader), so the rest of the model is the same text as without.
+fn with_sensors_and_keys(xml: String, seed: u64, opts: &GenOptions) -> String {
+    if !opts.sensors && !opts.keyframes {
+        return xml;
+    }
+    let mut rng = Rng::new(seed ^ SENSOR_STREAM);
+    // Sites for the site sensors (touch zones of every shape): they change
+    // nothing else in the model.
+    let xml = if opts.sensors { with_sites(&xml, &mut rng) } else { xml };
+    // The generator's models are read by mxt (its tests check it); one that
+    // were not would simply get no sensors.
+    let Ok(scene) = mxt_compiler::mjcf::read_mjcf_str(&xml, "random") else { return xml };
+    let mut extra = String::new();
+    if opts.sensors {
+        let sensors = random_sensors(&mut rng, &scene);
+        if !sensors.is_empty() {
+            let _ = writeln!(extra, "  <sensor>\n{sensors}  </sensor>");
+        }
+    }
+    if opts.keyframes {
+        let keys = random_keys(&mut rng, &scene);
+        if !keys.is_empty() {
+            let _ = writeln!(extra, "  <keyframe>\n{keys}  </keyframe>");
+        }
+    }
+    match xml.rfind("</mujoco>") {
+        Some(end) => format!("{}{extra}{}", &xml[..end], &xml[end..]),
+        None => xml,
+    }
+}
+
+/// `xml` with a site of random shape and size (large enough to hold a
+/// body's geoms, sometimes) as the first child of most bodies.
+fn with_sites(xml: &str, rng: &mut Rng) -> String {
+    let r = |rng: &mut Rng, lo: f64, hi: f64| (rng.range(lo, hi) * 1e4).round() / 1e4;
+    let mut out = String::with_capacity(xml.len() + 1024);
+    for (k, line) in xml.lines().enumerate() {
+        out.push_str(line);
+        out.push('\n');
+        let t = line.trim_start();
+        let opens_body = t.starts_with("<body ") && t.ends_with('>') && !t.ends_with("/>");
+        if !opens_body || !rng.chance(0.7) {
+            continue;
+        }
+        let pad = &line[..line.len() - t.len()];
+        let kind = ["sphere", "capsule", "ellipsoid", "cylinder", "box"][rng.below(5)];
+        let size = match kind {
+            "sphere" => v(&[r(rng, 0.05, 0.4)]),
+            "capsule" | "cylinder" => v(&[r(rng, 0.05, 0.3), r(rng, 0.05, 0.3)]),
+            _ => v(&[r(rng, 0.05, 0.4), r(rng, 0.05, 0.4), r(rng, 0.05, 0.4)]),
+        };
+        let pos = [r(rng, -0.1, 0.1), r(rng, -0.1, 0.1), r(rng, -0.1, 0.1)];
+        let q = rng.quat().map(|x| (x * 1e4).round() / 1e4);
+        let _ = writeln!(out, "{pad}  <site name=\"zone{k}\" type=\"{kind}\" size=\"{size}\" pos=\"{}\" quat=\"{}\"/>", v(&pos), v(&q));
+    }
+    out
+}
+
+/// Up to 16 sensors of random types on the scene's named objects (frame
+/// sensors sometimes relative to another frame, some with a cutoff or noise).
+fn random_sensors(rng: &mut Rng, scene: &mxt_compiler::scene::Scene) -> String {
+    use mxt_compiler::scene::{JointType, SensorDataType, SensorTarget, SensorType};
+    let named = |v: Vec<String>| v.into_iter().filter(|n| !n.is_empty()).collect::<Vec<_>>();
+    let sites = named(scene.bodies.iter().flat_map(|b| b.sites.iter().map(|x| x.name.clone())).collect());
+    let geoms = named(scene.bodies.iter().flat_map(|b| b.geoms.iter().map(|g| g.name.clone())).collect());
+    let bodies = named(scene.bodies.iter().map(|b| b.name.clone()).collect());
+    let actuators = named(scene.actuators.iter().map(|a| a.name.clone()).collect());
+    let r = |rng: &mut Rng, lo: f64, hi: f64| (rng.range(lo, hi) * 1e4).round() / 1e4;
+    let pick = |rng: &mut Rng, v: &[String]| v[rng.below(v.len())].clone();
+    let frame = |rng: &mut Rng| -> (&'static str, String) {
+        match rng.below(4) {
+            0 if !sites.is_empty() => ("site", pick(rng, &sites)),
+            1 if !geoms.is_empty() => ("geom", pick(rng, &geoms)),
+            2 => ("xbody", pick(rng, &bodies)),
+            _ => ("body", pick(rng, &bodies)),
+        }
+    };
+    let mut out = String::new();
+    for k in 0..1 + rng.below(16) {
+        let kind = SensorType::ALL[rng.below(SensorType::ALL.len())];
+        let object = match kind.target() {
+            SensorTarget::Site => (!sites.is_empty()).then(|| format!(" site=\"{}\"", pick(rng, &sites))),
+            SensorTarget::Body => Some(format!(" body=\"{}\"", pick(rng, &bodies))),
+            SensorTarget::Actuator => (!actuators.is_empty()).then(|| format!(" actuator=\"{}\"", pick(rng, &actuators))),
+            SensorTarget::Joint => {
+                let ok: Vec<String> = scene
+                    .joints()
+                    .filter(|(_, j)| match kind {
+                        SensorType::BallQuat | SensorType::BallAngVel => j.kind == JointType::Ball,
+                        _ if kind.reads_limit() => j.limited && j.kind != JointType::Free,
+                        _ => matches!(j.kind, JointType::Hinge | JointType::Slide),
+                    })
+                    .map(|(_, j)| j.name.clone())
+                    .collect();
+                (!ok.is_empty()).then(|| format!(" joint=\"{}\"", pick(rng, &ok)))
+            }
+            SensorTarget::Tendon => {
+                let ok: Vec<String> = scene
+                    .tendons
+                    .iter()
+                    .filter(|t| !t.name.is_empty() && (t.limited || !kind.reads_limit()))
+                    .map(|t| t.name.clone())
+                    .collect();
+                (!ok.is_empty()).then(|| format!(" tendon=\"{}\"", pick(rng, &ok)))
+            }
+            SensorTarget::Frame => {
+                let (t, name) = frame(rng);
+                let mut a = format!(" objtype=\"{t}\" objname=\"{name}\"");
+                if kind.takes_reference() && rng.chance(0.4) {
+                    let (t, name) = frame(rng);
+                    let _ = write!(a, " reftype=\"{t}\" refname=\"{name}\"");
+                }
+                Some(a)
+            }
+            SensorTarget::None => Some(String::new()),
+        };
+        let Some(mut attrs) = object else { continue };
+        if rng.chance(0.5) {
+            let _ = write!(attrs, " name=\"sensor{k}\"");
+        }
+        if rng.chance(0.2) {
+            let _ = write!(attrs, " noise=\"{}\"", f(r(rng, 0.0, 0.1)));
+        }
+        let clampable = !matches!(kind.datatype(), SensorDataType::Axis | SensorDataType::Quaternion);
+        if clampable && rng.chance(0.3) {
+            let _ = write!(attrs, " cutoff=\"{}\"", f(r(rng, 0.05, 3.0)));
+        }
+        let _ = writeln!(out, "    <{}{attrs}/>", kind.keyword());
+    }
+    out
+}
+
+/// Up to 3 keyframes, each vector given (of the model's size) or left to MuJoCo's default.
+fn random_keys(rng: &mut Rng, scene: &mxt_compiler::scene::Scene) -> String {
+    use mxt_compiler::scene::JointType;
+    let r = |rng: &mut Rng, lo: f64, hi: f64| (rng.range(lo, hi) * 1e4).round() / 1e4;
+    let nv: usize = scene.joints().map(|(_, j)| j.kind.nv()).sum();
+    let nu = scene.actuators.len();
+    let nmocap = scene.bodies.iter().filter(|b| b.mocap).count();
+    let mut out = String::new();
+    for k in 0..rng.below(4) {
+        let mut attrs = format!(" name=\"key{k}\"");
+        if rng.chance(0.5) {
+            let _ = write!(attrs, " time=\"{}\"", f(r(rng, 0.0, 2.0)));
+        }
+        if rng.chance(0.7) {
+            // Joint by joint, so quaternions are unit and positions plausible.
+            let mut q = Vec::new();
+            for (_, j) in scene.joints() {
+                match j.kind {
+                    JointType::Free => {
+                        q.extend([r(rng, -0.3, 0.3), r(rng, -0.3, 0.3), r(rng, 0.5, 1.5)]);
+                        q.extend(rng.quat().map(|x| (x * 1e4).round() / 1e4));
+                    }
+                    JointType::Ball => q.extend(rng.quat().map(|x| (x * 1e4).round() / 1e4)),
+                    JointType::Hinge => q.push(r(rng, -1.0, 1.0)),
+                    JointType::Slide => q.push(r(rng, -0.2, 0.2)),
+                }
+            }
+            if !q.is_empty() {
+                let _ = write!(attrs, " qpos=\"{}\"", v(&q));
+            }
+        }
+        if nv > 0 && rng.chance(0.6) {
+            let qv: Vec<f64> = (0..nv).map(|_| r(rng, -0.5, 0.5)).collect();
+            let _ = write!(attrs, " qvel=\"{}\"", v(&qv));
+        }
+        if nu > 0 && rng.chance(0.6) {
+            let c: Vec<f64> = (0..nu).map(|_| r(rng, -1.0, 1.0)).collect();
+            let _ = write!(attrs, " ctrl=\"{}\"", v(&c));
+        }
+        if nmocap > 0 && rng.chance(0.6) {
+            let p: Vec<f64> = (0..3 * nmocap).map(|_| r(rng, -1.0, 1.0)).collect();
+            let _ = write!(attrs, " mpos=\"{}\"", v(&p));
+            // Not normalized: MuJoCo normalizes them.
+            let q: Vec<f64> = (0..4 * nmocap).map(|_| r(rng, 0.1, 1.0)).collect();
+            let _ = write!(attrs, " mquat=\"{}\"", v(&q));
+        }
+        let _ = writeln!(out, "    <key{attrs}/>");
+    }
+    out
+}
 
 struct Gen {
     rng: Rng,
@@ -551,16 +751,23 @@ pub fn random_contact_mjcf(seed: u64) -> String {
 /// actuators or equalities (for backends that have none), the rest of the
 /// model unchanged.
 pub fn random_contact_mjcf_with(seed: u64, tendons: bool) -> String {
+    random_contact_mjcf_opts(seed, &GenOptions { tendons, ..GenOptions::default() })
+}
+
+/// As [`random_contact_mjcf`] with `opts.tendons`, `opts.sensors` and
+/// `opts.keyframes` (its other options are the contact models' own).
+pub fn random_contact_mjcf_opts(seed: u64, opts: &GenOptions) -> String {
     let mut g = Gen {
         rng: Rng::derived(seed, "contact"),
-        opts: GenOptions { tendons, ..GenOptions::default() },
+        opts: GenOptions { tendons: opts.tendons, ..GenOptions::default() },
         nbodies: 0,
         njoints: 0,
         ngeoms: 0,
         actuated: Vec::new(),
         degrees: false,
     };
-    g.contact_model(seed)
+    let xml = g.contact_model(seed);
+    with_sensors_and_keys(xml, seed, opts)
 }
 
 impl Gen {
@@ -792,6 +999,32 @@ mod tests {
             let doc = roxmltree::Document::parse(&xml).unwrap_or_else(|e| panic!("seed {seed}: {e}\n{xml}"));
             assert!(doc.descendants().any(|n| n.has_tag_name("body")), "seed {seed}");
         }
+    }
+
+    #[test]
+    fn sensors_and_keys_leave_the_rest_of_the_model_as_it_was() {
+        let opts = GenOptions { sensors: true, keyframes: true, ..GenOptions::default() };
+        let (mut sensors, mut keys) = (0, 0);
+        for seed in 0..60 {
+            for (plain, with) in [
+                (random_mjcf(seed), random_mjcf_with(seed, &opts)),
+                (random_contact_mjcf(seed), random_contact_mjcf_opts(seed, &GenOptions { tendons: true, ..opts.clone() })),
+            ] {
+                // Without the added sites, sensors and keyframes, the text is the same.
+                let kept: Vec<&str> = with
+                    .lines()
+                    .filter(|l| !l.contains("<site name=\"zone"))
+                    .take_while(|l| !l.contains("<sensor>") && !l.contains("<keyframe>"))
+                    .chain(["</mujoco>"])
+                    .collect();
+                assert_eq!(kept.join("\n") + "\n", plain, "seed {seed}");
+                let scene = mxt_compiler::mjcf::read_mjcf_str(&with, "random").unwrap_or_else(|e| panic!("seed {seed}: {e}\n{with}"));
+                mxt_sim::Model::from_scene(&scene).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+                sensors += scene.sensors.len();
+                keys += scene.keyframes.len();
+            }
+        }
+        assert!(sensors > 500 && keys > 100, "sensors {sensors}, keyframes {keys}");
     }
 
     #[test]

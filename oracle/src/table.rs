@@ -1,6 +1,7 @@
 //! The stage table of `mxt parity` (and `mxt.parity` in Python): every
-//! pipeline stage of mxt-sim against MuJoCo on random states, reduced to the
-//! worst relative error per (stage, field).
+//! pipeline stage of mxt-sim against MuJoCo on random states (and the
+//! sensors, per type, when the model has some), reduced to the worst
+//! relative error per (stage, field).
 
 use mxt_compiler::scene::Scene;
 use mxt_sim::rng::Rng;
@@ -8,7 +9,7 @@ use mxt_sim::{Data, Model};
 use serde_json::json;
 
 use crate::client::Loaded;
-use crate::parity::{compare_constraints, compare_model, compare_stages, random_state, Row};
+use crate::parity::{compare_constraints, compare_model, compare_sensors, compare_stages, random_state, Row};
 
 /// What one table compares.
 #[derive(Clone, Debug, PartialEq)]
@@ -60,6 +61,9 @@ pub fn stage_table(scene: &Scene, label: &str, reference: &mut Loaded<'_>, opts:
         add(compare_stages(&model, &mut data, reference, &state)?);
         if opts.with_constraints {
             add(compare_constraints(&model, &mut data, reference, &state)?);
+        }
+        if model.nsensor > 0 {
+            add(compare_sensors(&model, &mut data, reference, &state)?);
         }
     }
     Ok(worst)

@@ -137,8 +137,23 @@ pub struct Data {
     /// not implement (`implicit`; see [`crate::integrate::integrate`]).
     pub warning_badintegrator: WarningStat,
 
+    // Sensors (docs/sim.md, "Sensors").
+    /// Every sensor's values, sensor `i` at `Model::sensor_adr[i] .. + sensor_dim[i]`.
+    pub sensordata: Vec<f64>,
+    /// Per body: linear velocity of its subtree's centre of mass (`mj_subtreeVel`, 3 per body).
+    pub subtree_linvel: Vec<f64>,
+    /// Per body: angular momentum of its subtree about the subtree's centre of mass (3 per body).
+    pub subtree_angmom: Vec<f64>,
+    /// Com-based body accelerations with gravity as the world's (`mj_rnePostConstraint`, 6 per body).
+    pub cacc: Vec<f64>,
+    /// Com-based interaction force of each body with its parent (6 per body).
+    pub cfrc_int: Vec<f64>,
+    /// Com-based external force on each body: applied wrenches and contacts (6 per body).
+    pub cfrc_ext: Vec<f64>,
+
     // Scratch (not part of MuJoCo's public data, kept here so no stage allocates).
-    pub(crate) cacc: Vec<f64>,
+    /// `rne`'s body accelerations and forces (MuJoCo keeps them local to `mj_rne`).
+    pub(crate) rne_cacc: Vec<f64>,
     pub(crate) cfrc_body: Vec<f64>,
     pub(crate) scratch_nv: Vec<f64>,
     pub(crate) rk_qpos: Vec<f64>,
@@ -256,7 +271,13 @@ impl Data {
             warning_contactfull: WarningStat::default(),
             warning_cnstrfull: WarningStat::default(),
             warning_badintegrator: WarningStat::default(),
+            sensordata: vec![0.0; m.nsensordata],
+            subtree_linvel: vec![0.0; 3 * nb],
+            subtree_angmom: vec![0.0; 3 * nb],
             cacc: vec![0.0; 6 * nb],
+            cfrc_int: vec![0.0; 6 * nb],
+            cfrc_ext: vec![0.0; 6 * nb],
+            rne_cacc: vec![0.0; 6 * nb],
             cfrc_body: vec![0.0; 6 * nb],
             scratch_nv: vec![0.0; nv],
             rk_qpos: vec![0.0; nq],
@@ -287,6 +308,8 @@ impl Data {
         self.eq_active.copy_from_slice(&m.eq_active0);
         self.xfrc_applied.fill(0.0);
         self.qacc.fill(0.0);
+        // mj_resetData clears every stage output, sensordata included.
+        self.sensordata.fill(0.0);
         self.warning_contactfull = WarningStat::default();
         self.warning_cnstrfull = WarningStat::default();
         self.warning_badintegrator = WarningStat::default();
@@ -328,7 +351,8 @@ pub fn buffer_bytes(m: &Model) -> Vec<(&'static str, usize)> {
     let njmom: usize = m.actuator_momentnum.iter().sum();
     // Counts of f64 per dimension, as allocated in `with_capacities`.
     let per_nv = 18 + 2 * 6 + 2 * 4;
-    let per_body = 6 + 3 + 4 + 9 + 3 + 9 + 3 + 10 + 10 + 6 + 6 + 6;
+    // (The last five: subtree_linvel, subtree_angmom, cacc, cfrc_int, cfrc_ext.)
+    let per_body = 6 + 3 + 4 + 9 + 3 + 9 + 3 + 10 + 10 + 6 + 6 + 6 + 3 + 3 + 6 + 6 + 6;
     let small = f
         * (2 * nq
             + per_nv * nv
@@ -341,7 +365,8 @@ pub fn buffer_bytes(m: &Model) -> Vec<(&'static str, usize)> {
             + 4 * nu
             + njmom
             + 2 * m.ntendon
-            + m.nJten)
+            + m.nJten
+            + m.nsensordata)
         + size_of::<usize>() * (2 * nu + njmom);
     let mut out = vec![
         ("state and stage arrays", small),
@@ -457,6 +482,12 @@ data_fields!(
     qH,
     qHDiagInv,
     qDeriv,
+    sensordata,
+    subtree_linvel,
+    subtree_angmom,
+    cacc,
+    cfrc_int,
+    cfrc_ext,
 );
 
 impl Data {

@@ -8,7 +8,8 @@
 //! constraint rows (`constraint::fwd_collision`, `constraint::make_constraint`),
 //! `fwd_velocity` with their reference accelerations
 //! (`constraint::reference_constraint`), and `fwd_constraint` solves them
-//! (`solver::solve`) when there are any.
+//! (`solver::solve`) when there are any. `forward` runs the sensor stages
+//! (`crate::sensor`) where MuJoCo's `mj_forward` does.
 
 use crate::constraint::{fwd_collision, make_constraint, reference_constraint};
 use crate::data::Data;
@@ -16,6 +17,7 @@ use crate::forces::{actuation, actuator_velocity, passive, transmission, xfrc_ac
 use crate::inertia::{crb, factor_m, solve_m};
 use crate::kinematics::{com_pos, kinematics};
 use crate::model::Model;
+use crate::sensor::{sensor_acc, sensor_pos, sensor_vel};
 use crate::tendon::{tendon, tendon_velocity};
 use crate::velocity::{com_vel, rne};
 
@@ -73,11 +75,29 @@ pub fn fwd_constraint(m: &Model, d: &mut Data) {
     }
 }
 
-/// The whole forward dynamics (MuJoCo's `mj_forward`).
+/// The whole forward dynamics (MuJoCo's `mj_forward`), with each sensor
+/// stage after the stages it reads (`sensor_pos` after `fwd_position`,
+/// `sensor_vel` after `fwd_velocity`, `sensor_acc` after `fwd_constraint`).
 pub fn forward(m: &Model, d: &mut Data) {
+    forward_skip_sensor(m, d, false);
+}
+
+/// `forward`, leaving the sensors alone when `skip_sensor` (MuJoCo's
+/// `mj_forwardSkip`): RK4's inner stages use it, so `sensordata` keeps the
+/// values of the step's start, as in MuJoCo.
+pub fn forward_skip_sensor(m: &Model, d: &mut Data, skip_sensor: bool) {
     fwd_position(m, d);
+    if !skip_sensor {
+        sensor_pos(m, d);
+    }
     fwd_velocity(m, d);
+    if !skip_sensor {
+        sensor_vel(m, d);
+    }
     fwd_actuation(m, d);
     fwd_acceleration(m, d);
     fwd_constraint(m, d);
+    if !skip_sensor {
+        sensor_acc(m, d);
+    }
 }

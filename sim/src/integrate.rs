@@ -305,7 +305,8 @@ pub fn runge_kutta4(m: &Model, d: &mut Data) {
             d.qvel[k] = d.rk_qvel[k] + h * d.rk_dacc[k];
         }
         d.time = time0 + [0.5, 0.5, 1.0][i - 1] * h;
-        forward(m, d);
+        // Sensors keep the step start's values (MuJoCo skips them here too).
+        crate::forward::forward_skip_sensor(m, d, true);
         d.rk_vel[i * nv..(i + 1) * nv].copy_from_slice(&d.qvel);
         d.rk_acc[i * nv..(i + 1) * nv].copy_from_slice(&d.qacc);
         rkmk_correct(m, &d.rk_dvel, &mut d.rk_vel[i * nv..(i + 1) * nv], h);

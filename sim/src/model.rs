@@ -4,7 +4,10 @@
 //! actuator parameter vector, ...).
 
 use mxt_scene::compiled::{self, Compiled};
-use mxt_scene::scene::{self, BiasType, DynType, EqualityKind, GainType, GeomType, Integrator, JointType, Scene};
+use mxt_scene::scene::{
+    self, BiasType, DynType, EqualityKind, GainType, GeomType, Integrator, JointType, ObjType, Scene, SensorDataType, SensorStage,
+    SensorTarget, SensorType,
+};
 use mxt_scene::{Error, Result};
 
 /// MuJoCo's disable bits (`mjtDisableBit`), same values.
@@ -202,6 +205,9 @@ pub struct Model {
     pub exclude_signature: Vec<i32>,
 
     pub site_bodyid: Vec<usize>,
+    pub site_type: Vec<GeomType>,
+    /// The site's size after `fromto` (3 per site): the zone of a touch sensor.
+    pub site_size: Vec<f64>,
     pub site_pos: Vec<f64>,
     pub site_quat: Vec<f64>,
 
@@ -274,6 +280,39 @@ pub struct Model {
     pub qpos0: Vec<f64>,
     pub qpos_spring: Vec<f64>,
 
+    /// Sensors (MuJoCo's `sensor_*`; docs/sim.md, "Sensors"): sensor `i`
+    /// writes `sensor_dim[i]` values at `Data::sensordata[sensor_adr[i]..]`
+    /// in the stage `sensor_needstage[i]`. `sensor_objid` is the id among
+    /// the objects of `sensor_objtype` (a body id for `XBody`), -1 for none;
+    /// `sensor_refid` -1 means the world frame.
+    pub nsensor: usize,
+    pub nsensordata: usize,
+    pub sensor_type: Vec<SensorType>,
+    pub sensor_datatype: Vec<SensorDataType>,
+    pub sensor_needstage: Vec<SensorStage>,
+    pub sensor_objtype: Vec<ObjType>,
+    pub sensor_objid: Vec<i32>,
+    pub sensor_reftype: Vec<ObjType>,
+    pub sensor_refid: Vec<i32>,
+    pub sensor_dim: Vec<usize>,
+    pub sensor_adr: Vec<usize>,
+    /// Positive: the values are clamped (see [`SensorDataType`]); 0: off.
+    pub sensor_cutoff: Vec<f64>,
+    /// Noise standard deviation: metadata, as in MuJoCo (its step adds none).
+    pub sensor_noise: Vec<f64>,
+
+    /// Keyframes (MuJoCo's `key_*`), full states with the model's defaults
+    /// where the scene gave none: key `k`'s `qpos` is `key_qpos[k * nq..][..nq]`,
+    /// and so on. `na` is 0 (no activations), so `key_act` is empty.
+    pub nkey: usize,
+    pub key_time: Vec<f64>,
+    pub key_qpos: Vec<f64>,
+    pub key_qvel: Vec<f64>,
+    pub key_act: Vec<f64>,
+    pub key_ctrl: Vec<f64>,
+    pub key_mpos: Vec<f64>,
+    pub key_mquat: Vec<f64>,
+
     /// Bodies that carry a free joint and no jointed descendant: MuJoCo's
     /// `implicitfast` integrates their gyroscopic forces implicitly.
     pub free_standalone: Vec<usize>,
@@ -286,6 +325,8 @@ pub struct Model {
     pub names_site: Vec<String>,
     pub names_tendon: Vec<String>,
     pub names_actuator: Vec<String>,
+    pub names_sensor: Vec<String>,
+    pub names_key: Vec<String>,
 
     /// MuJoCo's `stat.meaninertia`: the mean diagonal of the inertia at
     /// `qpos0`, computed when the model is built (MuJoCo's compiler; 4.0.1's
@@ -373,6 +414,8 @@ impl Model {
         m.equalities(scene)?;
         m.actuators(scene)?;
         m.contact_pairs(scene)?;
+        m.sensors(scene)?;
+        m.keyframes(scene)?;
         // A model built with contacts off may hold geom pairs mxt has no
         // collider for: they are left out rather than refused.
         let contacts_on = scene.option.flags.contact && scene.option.flags.constraint;
@@ -516,8 +559,10 @@ impl Model {
                 m.names_geom.push(g.name.clone());
             }
             for s in &body.sites {
-                let (pos, quat) = site_frame(s).map_err(|e| Error::invalid(ctx(scene, &format!("site '{}'", s.name)), e))?;
+                let (pos, quat, size) = site_frame(s).map_err(|e| Error::invalid(ctx(scene, &format!("site '{}'", s.name)), e))?;
                 m.site_bodyid.push(i);
+                m.site_type.push(s.kind);
+                m.site_size.extend_from_slice(&size);
                 m.site_pos.extend_from_slice(&pos);
                 m.site_quat.extend_from_slice(&quat);
                 m.names_site.push(s.name.clone());
@@ -712,6 +757,170 @@ impl Model {
             m.actuator_forcelimited.push(a.forcelimited);
             m.actuator_forcerange.extend_from_slice(&a.forcerange);
             m.names_actuator.push(a.name.clone());
+        }
+        Ok(())
+    }
+
+    /// Sensors: objects and reference frames resolved to ids, checked as
+    /// MuJoCo's compiler checks them (a scene built by hand may name
+    /// anything), addresses in `sensordata` in model order.
+    fn sensors(&mut self, scene: &Scene) -> Result<()> {
+        let m = self;
+        m.nsensor = scene.sensors.len();
+        let mut adr = 0;
+        for (i, s) in scene.sensors.iter().enumerate() {
+            let sctx = || {
+                ctx(scene, &if s.name.is_empty() { format!("sensor #{i} <{}>", s.kind.keyword()) } else { format!("sensor '{}'", s.name) })
+            };
+            let objid = m.sensor_object(s.kind, s.objtype, &s.objname, false).map_err(|e| Error::invalid(sctx(), e))?;
+            let refid = if s.reftype == ObjType::Unknown {
+                -1
+            } else if !s.kind.takes_reference() {
+                return Err(Error::invalid(sctx(), format!("<{}> takes no reference frame", s.kind.keyword())));
+            } else {
+                m.sensor_object(s.kind, s.reftype, &s.refname, true).map_err(|e| Error::invalid(sctx(), e))?
+            };
+            for (what, v) in [("noise", s.noise), ("cutoff", s.cutoff)] {
+                if !(v >= 0.0 && v.is_finite()) {
+                    return Err(Error::invalid(sctx(), format!("{what} must be finite and non-negative, got {v}")));
+                }
+            }
+            if s.cutoff > 0.0 && matches!(s.kind.datatype(), SensorDataType::Axis | SensorDataType::Quaternion) {
+                return Err(Error::invalid(sctx(), "a cutoff cannot apply to a unit axis or quaternion"));
+            }
+            m.sensor_type.push(s.kind);
+            m.sensor_datatype.push(s.kind.datatype());
+            m.sensor_needstage.push(s.kind.stage());
+            m.sensor_objtype.push(if s.kind.target() == SensorTarget::None { ObjType::Unknown } else { s.objtype });
+            m.sensor_objid.push(objid);
+            m.sensor_reftype.push(s.reftype);
+            m.sensor_refid.push(refid);
+            m.sensor_dim.push(s.kind.dim());
+            m.sensor_adr.push(adr);
+            m.sensor_cutoff.push(s.cutoff);
+            m.sensor_noise.push(s.noise);
+            m.names_sensor.push(s.name.clone());
+            adr += s.kind.dim();
+        }
+        m.nsensordata = adr;
+        Ok(())
+    }
+
+    /// The id of a sensor's object (or reference frame, `reference`) of
+    /// `objtype` called `name`, checked against what `kind` takes.
+    fn sensor_object(&self, kind: SensorType, objtype: ObjType, name: &str, reference: bool) -> std::result::Result<i32, String> {
+        let target = kind.target();
+        let frame = matches!(objtype, ObjType::Body | ObjType::XBody | ObjType::Geom | ObjType::Site);
+        let fits = match target {
+            SensorTarget::Site => objtype == ObjType::Site,
+            SensorTarget::Joint => objtype == ObjType::Joint,
+            SensorTarget::Tendon => objtype == ObjType::Tendon,
+            SensorTarget::Actuator => objtype == ObjType::Actuator,
+            SensorTarget::Body => objtype == ObjType::Body,
+            SensorTarget::Frame => frame,
+            SensorTarget::None => return Ok(-1),
+        };
+        if !fits || (reference && !frame) {
+            return Err(format!(
+                "<{}> cannot take a {} as its {}",
+                kind.keyword(),
+                objtype.keyword(),
+                if reference { "reference" } else { "object" }
+            ));
+        }
+        let find = |names: &[String]| names.iter().position(|n| n == name);
+        let id = match objtype {
+            ObjType::Body | ObjType::XBody => find(&self.names_body),
+            ObjType::Geom => find(&self.names_geom),
+            ObjType::Site => find(&self.names_site),
+            ObjType::Joint => find(&self.names_jnt),
+            ObjType::Tendon => find(&self.names_tendon),
+            ObjType::Actuator => find(&self.names_actuator),
+            ObjType::Unknown => None,
+        };
+        let id = id.filter(|_| !name.is_empty()).ok_or_else(|| format!("unknown {} '{name}'", objtype.keyword()))?;
+        if objtype == ObjType::Joint {
+            let t = self.jnt_type[id];
+            let ok = match kind {
+                SensorType::BallQuat | SensorType::BallAngVel => t == JointType::Ball,
+                _ if kind.reads_limit() => t != JointType::Free,
+                _ => matches!(t, JointType::Hinge | JointType::Slide),
+            };
+            if !ok {
+                return Err(format!("joint '{name}' is {t:?}, which <{}> does not take", kind.keyword()));
+            }
+            if kind.reads_limit() && !self.jnt_limited[id] {
+                return Err(format!("joint '{name}' is not limited; <{}> reads its limit", kind.keyword()));
+            }
+        }
+        if objtype == ObjType::Tendon && kind.reads_limit() && !self.tendon_limited[id] {
+            return Err(format!("tendon '{name}' is not limited; <{}> reads its limit", kind.keyword()));
+        }
+        Ok(id as i32)
+    }
+
+    /// Keyframes as full states: a vector the scene gives must have the
+    /// model's size (MuJoCo's rule); one it leaves empty takes the model's
+    /// default (`qpos0`, zeros, the mocap bodies' poses), as MuJoCo fills it.
+    /// Mocap quaternions are normalized, as MuJoCo's compiler does.
+    fn keyframes(&mut self, scene: &Scene) -> Result<()> {
+        let m = self;
+        m.nkey = scene.keyframes.len();
+        let (mut mpos0, mut mquat0) = (Vec::with_capacity(3 * m.nmocap), Vec::with_capacity(4 * m.nmocap));
+        for b in 0..m.nbody {
+            if m.body_mocapid[b] >= 0 {
+                mpos0.extend_from_slice(&m.body_pos[3 * b..3 * b + 3]);
+                mquat0.extend_from_slice(&m.body_quat[4 * b..4 * b + 4]);
+            }
+        }
+        let qpos0 = m.qpos0.clone();
+        let zeros = |n: usize| vec![0.0; n];
+        for (k, key) in scene.keyframes.iter().enumerate() {
+            let kctx = || ctx(scene, &if key.name.is_empty() { format!("keyframe #{k}") } else { format!("keyframe '{}'", key.name) });
+            if !key.time.is_finite() {
+                return Err(Error::invalid(kctx(), format!("time must be finite, got {}", key.time)));
+            }
+            m.key_time.push(key.time);
+            for (what, given, default, dst) in [
+                ("qpos", &key.qpos, &qpos0, &mut m.key_qpos),
+                ("qvel", &key.qvel, &zeros(m.nv), &mut m.key_qvel),
+                ("act", &key.act, &Vec::new(), &mut m.key_act),
+                ("ctrl", &key.ctrl, &zeros(m.nu), &mut m.key_ctrl),
+                ("mpos", &key.mpos, &mpos0, &mut m.key_mpos),
+                ("mquat", &key.mquat, &mquat0, &mut m.key_mquat),
+            ] {
+                if given.is_empty() {
+                    dst.extend_from_slice(default);
+                } else if given.len() != default.len() {
+                    return Err(Error::invalid(kctx(), format!("{what} has {} numbers, the model needs {}", given.len(), default.len())));
+                } else if let Some(x) = given.iter().find(|x| !x.is_finite()) {
+                    return Err(Error::invalid(kctx(), format!("{what} holds {x}, not a finite number")));
+                } else if what == "mquat" {
+                    for q in given.chunks_exact(4) {
+                        dst.extend_from_slice(&unit_quat(q).ok_or_else(|| Error::invalid(kctx(), "mquat holds a zero quaternion"))?);
+                    }
+                } else {
+                    let start = dst.len();
+                    dst.extend_from_slice(given);
+                    if what == "qpos" {
+                        // Ball and free joints' quaternions are normalized, as MuJoCo's compiler does.
+                        for j in 0..m.njnt {
+                            let a = start
+                                + m.jnt_qposadr[j]
+                                + match m.jnt_type[j] {
+                                    JointType::Free => 3,
+                                    JointType::Ball => 0,
+                                    _ => continue,
+                                };
+                            let q = unit_quat(&dst[a..a + 4]).ok_or_else(|| {
+                                Error::invalid(kctx(), format!("qpos holds a zero quaternion for joint '{}'", m.names_jnt[j]))
+                            })?;
+                            dst[a..a + 4].copy_from_slice(&q);
+                        }
+                    }
+                }
+            }
+            m.names_key.push(key.name.clone());
         }
         Ok(())
     }
@@ -1010,6 +1219,12 @@ impl Model {
     }
 }
 
+/// `q` normalized as MuJoCo's compiler normalizes it; `None` for a zero quaternion.
+fn unit_quat(q: &[f64]) -> Option<[f64; 4]> {
+    let q = mxt_math::q4(q);
+    (q.iter().any(|&x| x != 0.0)).then(|| mxt_math::quat_normalize(q))
+}
+
 /// An error context naming the model.
 fn ctx(scene: &Scene, what: &str) -> String {
     format!("model '{}': {what}", scene.model)
@@ -1083,8 +1298,11 @@ fn options(o: &scene::SimOptions) -> Options {
 }
 
 /// A site's frame in its body, `fromto` resolved as MuJoCo does (as for geoms).
-fn site_frame(s: &scene::Site) -> std::result::Result<([f64; 3], [f64; 4]), String> {
-    compiled::geom_frame(s.kind, s.size, s.pos, s.quat, s.fromto.as_ref()).map(|(pos, quat, _)| (pos, quat))
+/// A frame's position, orientation and size.
+type PosQuatSize = ([f64; 3], [f64; 4], [f64; 3]);
+
+fn site_frame(s: &scene::Site) -> std::result::Result<PosQuatSize, String> {
+    compiled::geom_frame(s.kind, s.size, s.pos, s.quat, s.fromto.as_ref())
 }
 
 /// Rejects, with an error naming them, the features the scene uses that
@@ -1144,7 +1362,10 @@ fn check_supported(scene: &Scene) -> Result<()> {
 pub struct FieldInfo {
     pub name: &'static str,
     pub rows: &'static str,
+    /// Numbers per row: this, times the size `cols` names when there is one.
     pub width: usize,
+    /// A size the row width scales with (`key_qpos`: `nkey` rows of `nq`).
+    pub cols: Option<&'static str>,
 }
 
 impl Model {
@@ -1167,18 +1388,49 @@ impl Model {
             "nwrap" => self.nwrap,
             "nJten" => self.nJten,
             "neq" => self.neq,
+            "nsensor" => self.nsensor,
+            "nsensordata" => self.nsensordata,
+            "nkey" => self.nkey,
+            "na" => 0,
             _ => return None,
         })
     }
 }
 
+impl Model {
+    /// The number of values of the field `f` describes ([`FieldInfo`]),
+    /// `None` when it names a size [`Model::count`] does not know.
+    pub fn field_len(&self, f: &FieldInfo) -> Option<usize> {
+        let cols = match f.cols {
+            Some(c) => self.count(c)?,
+            None => 1,
+        };
+        Some(self.count(f.rows)? * f.width * cols)
+    }
+}
+
+/// `Some("size")` for a row width that scales with a size, else `None`.
+macro_rules! cols {
+    () => {
+        None
+    };
+    ($cols:ident) => {
+        Some(stringify!($cols))
+    };
+}
+
 /// One table of the model's `f64` arrays for [`Model::field`],
 /// [`Model::field_mut`] and [`Model::FIELDS`] (as `data_fields!` for `Data`).
 macro_rules! model_fields {
-    ($($name:ident: $rows:ident x $width:expr),* $(,)?) => {
+    ($($name:ident: $rows:ident x $width:literal $(* $cols:ident)?),* $(,)?) => {
         impl Model {
             /// The `f64` arrays [`Model::field`] knows, with their shapes.
-            pub const FIELDS: &'static [FieldInfo] = &[$(FieldInfo { name: stringify!($name), rows: stringify!($rows), width: $width }),*];
+            pub const FIELDS: &'static [FieldInfo] = &[$(FieldInfo {
+                name: stringify!($name),
+                rows: stringify!($rows),
+                width: $width,
+                cols: cols!($($cols)?),
+            }),*];
 
             /// An `f64` array by its MuJoCo name.
             pub fn field(&self, name: &str) -> Option<&[f64]> {
@@ -1265,16 +1517,26 @@ model_fields!(
     pair_solimp: npair x 5,
     pair_margin: npair x 1,
     pair_gap: npair x 1,
+    site_size: nsite x 3,
+    sensor_cutoff: nsensor x 1,
+    sensor_noise: nsensor x 1,
+    key_time: nkey x 1,
+    key_qpos: nkey x 1 * nq,
+    key_qvel: nkey x 1 * nv,
+    key_act: nkey x 1 * na,
+    key_ctrl: nkey x 1 * nu,
+    key_mpos: nkey x 3 * nmocap,
+    key_mquat: nkey x 4 * nmocap,
 );
 
 /// The table of the model's integer arrays ([`Model::INT_FIELDS`],
 /// [`Model::int_field`]); their element types differ (`usize`, `i32`,
 /// `u32`), so they are read as `i64` copies.
 macro_rules! model_int_fields {
-    ($($name:ident: $rows:ident x $width:expr),* $(,)?) => {
+    ($($name:ident: $rows:ident x $width:literal),* $(,)?) => {
         impl Model {
             /// The integer arrays [`Model::int_field`] knows, with their shapes.
-            pub const INT_FIELDS: &'static [FieldInfo] = &[$(FieldInfo { name: stringify!($name), rows: stringify!($rows), width: $width }),*];
+            pub const INT_FIELDS: &'static [FieldInfo] = &[$(FieldInfo { name: stringify!($name), rows: stringify!($rows), width: $width, cols: None }),*];
 
             /// An integer array by its MuJoCo name, as `i64`s.
             pub fn int_field(&self, name: &str) -> Option<Vec<i64>> {
@@ -1327,6 +1589,15 @@ model_int_fields!(
     pair_geom2: npair x 1,
     pair_dim: npair x 1,
     exclude_signature: nexclude x 1,
+    sensor_type: nsensor x 1,
+    sensor_datatype: nsensor x 1,
+    sensor_needstage: nsensor x 1,
+    sensor_objtype: nsensor x 1,
+    sensor_objid: nsensor x 1,
+    sensor_reftype: nsensor x 1,
+    sensor_refid: nsensor x 1,
+    sensor_dim: nsensor x 1,
+    sensor_adr: nsensor x 1,
 );
 
 #[cfg(test)]

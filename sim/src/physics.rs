@@ -322,6 +322,27 @@ pub fn reset_data(m: &Model, d: &mut Data) {
     d.qacc_warmstart.fill(0.0);
 }
 
+/// Resets to keyframe `key` (MuJoCo's `mj_resetDataKeyframe`): [`reset_data`],
+/// then the key's time, qpos, qvel, act, ctrl and mocap poses. An index
+/// beyond the model's keyframes is an error and leaves `d` as it was.
+pub fn reset_data_keyframe(m: &Model, d: &mut Data, key: usize) -> mxt_scene::Result<()> {
+    if key >= m.nkey {
+        return Err(mxt_scene::Error::invalid(
+            format!("model '{}'", m.name),
+            format!("keyframe {key} does not exist (the model has {} keyframe(s))", m.nkey),
+        ));
+    }
+    reset_data(m, d);
+    d.time = m.key_time[key];
+    d.qpos.copy_from_slice(&m.key_qpos[key * m.nq..(key + 1) * m.nq]);
+    d.qvel.copy_from_slice(&m.key_qvel[key * m.nv..(key + 1) * m.nv]);
+    d.ctrl.copy_from_slice(&m.key_ctrl[key * m.nu..(key + 1) * m.nu]);
+    d.mocap_pos.copy_from_slice(&m.key_mpos[3 * key * m.nmocap..3 * (key + 1) * m.nmocap]);
+    d.mocap_quat.copy_from_slice(&m.key_mquat[4 * key * m.nmocap..4 * (key + 1) * m.nmocap]);
+    // `act` has no entries: mxt has no activations (na = 0).
+    Ok(())
+}
+
 /// Checks one array as `mj_checkPos`/`mj_checkVel`/`mj_checkAcc` do: on the
 /// first bad value, reset (unless autoreset is disabled) and report it.
 fn check(m: &Model, d: &mut Data, field: Field, world: usize) -> Option<Instability> {

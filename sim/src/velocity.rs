@@ -76,15 +76,22 @@ fn add_dof_vel(cdof: &[f64], qvel: &[f64], first: usize, n: usize, cvel: &mut [f
 /// Bias forces `qfrc_bias`: recursive Newton-Euler with zero joint
 /// acceleration, gravity as an acceleration of the world.
 pub fn rne(m: &Model, d: &mut Data) {
-    d.cacc[0..6].fill(0.0);
+    d.rne_cacc[0..6].fill(0.0);
     if !m.disabled(disable::GRAVITY) {
         for k in 0..3 {
-            d.cacc[3 + k] = -m.opt.gravity[k];
+            d.rne_cacc[3 + k] = -m.opt.gravity[k];
         }
     }
     for i in 1..m.nbody {
         let p = m.body_parentid[i];
-        let mut acc = [d.cacc[6 * p], d.cacc[6 * p + 1], d.cacc[6 * p + 2], d.cacc[6 * p + 3], d.cacc[6 * p + 4], d.cacc[6 * p + 5]];
+        let mut acc = [
+            d.rne_cacc[6 * p],
+            d.rne_cacc[6 * p + 1],
+            d.rne_cacc[6 * p + 2],
+            d.rne_cacc[6 * p + 3],
+            d.rne_cacc[6 * p + 4],
+            d.rne_cacc[6 * p + 5],
+        ];
         let bda = m.body_dofadr[i];
         if bda >= 0 {
             let bda = bda as usize;
@@ -100,7 +107,7 @@ pub fn rne(m: &Model, d: &mut Data) {
                 acc[t] += tmp[t];
             }
         }
-        d.cacc[6 * i..6 * i + 6].copy_from_slice(&acc);
+        d.rne_cacc[6 * i..6 * i + 6].copy_from_slice(&acc);
         let inert = &d.cinert[10 * i..10 * i + 10];
         let cvel = &d.cvel[6 * i..6 * i + 6];
         let f1 = mul_inert_vec(inert, &acc);

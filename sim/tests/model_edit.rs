@@ -3,7 +3,7 @@
 //! counted, oversize worlds are refused; setconst follows MuJoCo's
 //! mj_setConst; the implicit integrator is refused, not substituted.
 
-use mxt_compiler::scene::{Body, Geom, GeomType, Integrator, Joint, JointType, Scene, Solver};
+use mxt_compiler::scene::{Body, Geom, GeomType, Integrator, Joint, JointType, Keyframe, ObjType, Scene, Sensor, SensorType, Site, Solver};
 use mxt_sim::{Data, Model};
 
 /// A box and a sphere dropped on a plane, resting within a few steps.
@@ -144,16 +144,26 @@ fn implicit_set_after_building_is_refused_not_substituted() {
 
 #[test]
 fn field_table_covers_every_array_with_its_shape() {
-    let m = Model::from_scene(&drop_scene()).expect("model");
+    // With a sensor, a keyframe and a mocap body, so that those tables' rows are not empty.
+    let mut scene = drop_scene();
+    scene.bodies[1].sites.push(Site::new("corner"));
+    let mut marker = Body::new("marker", 0);
+    marker.mocap = true;
+    scene.push_body(marker);
+    scene.sensors.push(Sensor::new(SensorType::Accelerometer, ObjType::Site, "corner"));
+    scene.sensors.push(Sensor::new(SensorType::FrameQuat, ObjType::Body, "ball"));
+    scene.keyframes.push(Keyframe { time: 1.0, ..Keyframe::default() });
+    let m = Model::from_scene(&scene).expect("model");
+    assert!(m.nsensor == 2 && m.nkey == 1 && m.nmocap == 1 && m.nsensordata == 7);
     let mut e = m.clone();
     for f in Model::FIELDS {
-        let rows = m.count(f.rows).unwrap_or_else(|| panic!("{}: unknown size {}", f.name, f.rows));
-        assert_eq!(m.field(f.name).expect("known").len(), rows * f.width, "{}", f.name);
-        assert_eq!(e.field_mut(f.name).expect("known").len(), rows * f.width, "{}", f.name);
+        let len = m.field_len(f).unwrap_or_else(|| panic!("{}: unknown size {} or {:?}", f.name, f.rows, f.cols));
+        assert_eq!(m.field(f.name).expect("known").len(), len, "{}", f.name);
+        assert_eq!(e.field_mut(f.name).expect("known").len(), len, "{}", f.name);
     }
     for f in Model::INT_FIELDS {
-        let rows = m.count(f.rows).unwrap_or_else(|| panic!("{}: unknown size {}", f.name, f.rows));
-        assert_eq!(m.int_field(f.name).expect("known").len(), rows * f.width, "{}", f.name);
+        let len = m.field_len(f).unwrap_or_else(|| panic!("{}: unknown size {}", f.name, f.rows));
+        assert_eq!(m.int_field(f.name).expect("known").len(), len, "{}", f.name);
     }
     assert!(m.field("no_such_field").is_none() && m.int_field("no_such_field").is_none());
     assert_eq!(m.int_field("geom_bodyid").expect("known"), vec![0, 1, 2]);
