@@ -1,11 +1,14 @@
 //! No heap allocation inside a step: a counting global allocator (this test
 //! binary's own) counts what the current thread allocates while `forward`
-//! and `step` run, for every integrator.
+//! and `step` run, for every integrator, with a sensor of every type.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use mxt_compiler::scene::{Actuator, BiasType, Body, Cone, GainType, Geom, GeomType, Integrator, Joint, JointType, Scene};
+use mxt_compiler::scene::{
+    Actuator, BiasType, Body, Cone, GainType, Geom, GeomType, Integrator, Joint, JointType, ObjType, Scene, Sensor, SensorTarget,
+    SensorType, Site, Tendon, TendonJoint,
+};
 use mxt_sim::{Data, Model};
 
 struct Counting;
@@ -46,6 +49,48 @@ fn allocations_in(f: impl FnOnce()) -> usize {
     f();
     COUNTING.with(|c| c.set(false));
     ALLOCATIONS.with(|n| n.get()) - before
+}
+
+/// One sensor of every type on the named objects (a limited `hinge`, a
+/// `ball` joint when there is one); a limited tendon over `hinge` is added,
+/// and a site of every shape on `body`.
+fn add_every_sensor(s: &mut Scene, body: &str, hinge: &str, ball: Option<&str>, actuator: &str) {
+    let b = s.body_index(body).expect("body");
+    for (k, kind) in [GeomType::Sphere, GeomType::Capsule, GeomType::Ellipsoid, GeomType::Cylinder, GeomType::Box].into_iter().enumerate() {
+        let mut site = Site::new(format!("zone{k}"));
+        site.kind = kind;
+        site.size = [0.3, 0.2, 0.25];
+        s.bodies[b].sites.push(site);
+    }
+    let mut t = Tendon::new("cable");
+    t.joints.push(TendonJoint { joint: hinge.into(), coef: 1.5 });
+    t.limited = true;
+    t.range = [-0.3, 0.3];
+    s.tendons.push(t);
+    for kind in SensorType::ALL {
+        let (objtype, name) = match kind.target() {
+            SensorTarget::Site => (ObjType::Site, "zone1".to_string()),
+            SensorTarget::Joint if matches!(kind, SensorType::BallQuat | SensorType::BallAngVel) => match ball {
+                Some(j) => (ObjType::Joint, j.to_string()),
+                None => continue,
+            },
+            SensorTarget::Joint => (ObjType::Joint, hinge.to_string()),
+            SensorTarget::Tendon => (ObjType::Tendon, "cable".to_string()),
+            SensorTarget::Actuator => (ObjType::Actuator, actuator.to_string()),
+            SensorTarget::Body => (ObjType::Body, body.to_string()),
+            SensorTarget::Frame => (ObjType::Site, "zone4".to_string()),
+            SensorTarget::None => (ObjType::Unknown, String::new()),
+        };
+        let mut sensor = Sensor::new(kind, objtype, name);
+        if kind.takes_reference() {
+            (sensor.reftype, sensor.refname) = (ObjType::XBody, body.to_string());
+        }
+        s.sensors.push(sensor);
+    }
+    // Every site shape as a touch zone.
+    for k in 0..5 {
+        s.sensors.push(Sensor::new(SensorType::Touch, ObjType::Site, format!("zone{k}")));
+    }
 }
 
 /// A free torso with a ball limb, a hinge chain, a standalone free body, a
@@ -106,6 +151,10 @@ fn scene(integrator: Integrator) -> Scene {
     general.ctrllimited = true;
     general.ctrlrange = [-1.0, 1.0];
     s.actuators.push(general);
+    let knee = s.bodies.iter_mut().flat_map(|b| b.joints.iter_mut()).find(|j| j.name == "knee").expect("knee");
+    knee.limited = true;
+    knee.range = [-1.0, 1.0];
+    add_every_sensor(&mut s, "limb", "knee", Some("ball"), "motor");
     s
 }
 
@@ -161,6 +210,7 @@ fn contact_scene(cone: Cone, condim: u32) -> Scene {
     arm.geoms.push(cap);
     s.push_body(arm);
     s.actuators.push(Actuator::motor("arm_motor", "arm_hinge", 1.0));
+    add_every_sensor(&mut s, "box", "arm_hinge", None, "arm_motor");
     s
 }
 
@@ -181,6 +231,9 @@ fn steps_with_contacts_and_limits_allocate_nothing() {
         });
         assert_eq!(n, 0, "{cone:?}: 50 steps allocated {n} times");
         assert!(d.qpos.iter().all(|x| x.is_finite()));
+        // The touch zones on the box hold its floor contacts.
+        let touch = (0..model.nsensor).filter(|&i| model.sensor_type[i] == SensorType::Touch).map(|i| d.sensordata[model.sensor_adr[i]]);
+        assert!(touch.fold(0.0, f64::max) > 0.0, "{cone:?}: no touch sensor felt the floor");
     }
 }
 

@@ -1,6 +1,7 @@
 //! mxt-sim against MuJoCo, stage by stage (each stage from MuJoCo's own
 //! inputs) and over trajectories: scenes built in Rust, every unimal fixture,
-//! random models from `mxt_oracle::randgen`, catalogue environments.
+//! random models from `mxt_oracle::randgen`, catalogue environments; the
+//! sensors of every model that has them (`compare_sensors`).
 
 mod common;
 
@@ -10,7 +11,7 @@ use std::path::PathBuf;
 use common::Oracle;
 use mxt_compiler::mjcf::{read_mjcf_str, write_mjcf};
 use mxt_compiler::scene::{Actuator, BiasType, Body, GainType, Geom, GeomType, Integrator, Joint, JointType, Scene};
-use mxt_oracle::parity::{compare_model, compare_stages, compare_trajectory, random_state, Row};
+use mxt_oracle::parity::{compare_model, compare_sensors, compare_stages, compare_trajectory, random_state, Row};
 use mxt_oracle::randgen::{random_mjcf_with, GenOptions};
 use mxt_sim::rng::Rng;
 use mxt_sim::{Data, Model};
@@ -79,6 +80,10 @@ fn check_loaded(o: &mut Oracle, scene: &Scene, handle: common::Model, what: &str
             let state = random_state(&model, &mut rng);
             let rows = compare_stages(&model, &mut d, &mut r, &state).unwrap_or_else(|e| panic!("{what}: {e}"));
             worst.add(&rows, &format!("{what} state {k}"));
+            if model.nsensor > 0 {
+                let rows = compare_sensors(&model, &mut d, &mut r, &state).unwrap_or_else(|e| panic!("{what}: {e}"));
+                worst.add(&rows, &format!("{what} state {k}"));
+            }
         }
     }
     o.free(handle);
@@ -229,9 +234,10 @@ fn built_scenes() -> Vec<Scene> {
     out
 }
 
-/// The random models' options of these tests.
+/// The random models' options of these tests (with sensors and keyframes,
+/// which leave the rest of each model as it was).
 fn gen_options() -> GenOptions {
-    GenOptions::default()
+    GenOptions { sensors: true, keyframes: true, ..GenOptions::default() }
 }
 
 #[test]

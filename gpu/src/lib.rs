@@ -83,6 +83,9 @@ pub fn unsupported(m: &Model) -> Option<String> {
     if m.ntendon > 0 {
         return Some(format!("{} tendon(s) (tendons run on the CPU simulator only)", m.ntendon));
     }
+    if m.nsensor > 0 {
+        return Some(format!("{} sensor(s) (sensors run on the CPU simulator only)", m.nsensor));
+    }
     for i in 0..m.nu {
         if m.actuator_trntype[i] != TrnType::Joint || m.actuator_momentnum[i] != 1 {
             return Some(format!("actuator '{}' without a hinge or slide joint transmission", m.names_actuator[i]));

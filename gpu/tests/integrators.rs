@@ -397,3 +397,20 @@ fn the_implicit_integrator_is_refused() {
     let text = err.to_string();
     assert!(text.contains("model 'ant_reach_4'") && text.contains("the Implicit integrator"), "{text}");
 }
+
+#[test]
+fn models_with_sensors_are_refused_by_name() {
+    let mut scene = compile_env("ant_reach_4").expect("ant_reach_4");
+    let torso = scene.bodies[1].name.clone();
+    scene.sensors.push(mxt_scene::scene::Sensor::new(mxt_scene::scene::SensorType::SubtreeCom, mxt_scene::scene::ObjType::Body, torso));
+    let build = |scene: &mxt_scene::scene::Scene| {
+        let mut m = Model::from_scene(scene).expect("model");
+        m.opt.disableflags |= disable::CONSTRAINT;
+        m
+    };
+    let why = mxt_gpu::unsupported(&build(&scene)).expect("refused");
+    assert!(why.contains("1 sensor(s)"), "{why}");
+    // Without the sensor the same model is accepted (the refusal is about sensors only).
+    scene.sensors.clear();
+    assert_eq!(mxt_gpu::unsupported(&build(&scene)), None);
+}

@@ -12,7 +12,9 @@
 //!   order, and `Agent::feet[k].limb = k`; limb 0, the first end effector in
 //!   body order, is the limb the hands-up tasks raise;
 //! - sliding friction 0.6 on every agent geom (the original's unimal setting);
-//! - the model is named after the file stem.
+//! - the model is named after the file stem;
+//! - the file's `<sensor>`s and `<keyframe>`s are left out (environments
+//!   observe through the MTG and start from the task's initial state).
 //!
 //! Bodies with two hinges (`limbx/k` and `limby/k` on one body) stay as they
 //! are: the MTG gives each hinge its own row and action index.
@@ -110,6 +112,11 @@ pub fn agent_from_scene(mut scene: Scene, file: &str, model: &str) -> Result<Age
     }
     scene.model = model.to_string();
     scene.task = None;
+    // MetaMorph's sensors (accelerometer, gyro, touch zones, ...) and any
+    // keyframes are the file's, not the agent's: environments observe through
+    // the MTG and start from the task's initial state, as before mxt read them.
+    scene.sensors.clear();
+    scene.keyframes.clear();
     Ok(Agent { scene, root: ROOT.to_string(), feet, friction: UNIMAL_FRICTION })
 }
 

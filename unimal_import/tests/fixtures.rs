@@ -75,6 +75,8 @@ fn every_fixture_imports_with_root_torso_and_leaf_limbs_as_feet() {
             }
         }
         assert_eq!(agent.scene.model, f.file_stem().unwrap().to_str().unwrap());
+        // The file's sensors are read, and left out of the agent (docs/unimal.md).
+        assert!(!raw.sensors.is_empty() && agent.scene.sensors.is_empty() && agent.scene.keyframes.is_empty(), "{}", f.display());
     }
 }
 

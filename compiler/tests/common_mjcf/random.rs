@@ -445,8 +445,7 @@ fn random_sensors_and_keys(r: &mut Rng, s: &mut Scene) {
     for k in 0..r.below(3) {
         let mut key = Keyframe { name: if r.coin(0.5) { format!("key{k}") } else { String::new() }, ..Keyframe::default() };
         key.time = if r.coin(0.5) { r.range(0.0, 2.0) } else { 0.0 };
-        let mut vector =
-            |r: &mut Rng, n: usize| if n > 0 && r.coin(0.6) { (0..n).map(|_| r.range(-1.0, 1.0)).collect() } else { Vec::new() };
+        let vector = |r: &mut Rng, n: usize| if n > 0 && r.coin(0.6) { (0..n).map(|_| r.range(-1.0, 1.0)).collect() } else { Vec::new() };
         key.qpos = vector(r, nq);
         key.qvel = vector(r, nv);
         key.ctrl = vector(r, nu);
