@@ -230,3 +230,13 @@ class VecEnv:
     def step(self, actions: F64) -> VecStep: ...
     def step_rows(self, per_row: F64) -> VecStep: ...
     def masks(self) -> tuple[Bools, Bools, Bools]: ...
+    def render(
+        self,
+        width: int = 320,
+        height: int = 240,
+        camera: str = "track",
+        distance: Optional[float] = None,
+        azimuth: float = 135.0,
+        elevation: float = -25.0,
+        worlds: Optional[list[int]] = None,
+    ) -> list[U8]: ...

@@ -28,15 +28,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import _mxt, resolve_names
 
-__all__ = ["MxtEnv", "MxtVectorEnv", "make", "make_vec", "RENDER_MODES", "VEC_RENDER_ERROR"]
+__all__ = ["MxtEnv", "MxtVectorEnv", "make", "make_vec", "RENDER_MODES"]
 
-#: The render modes of :class:`MxtEnv`: frames as ``(height, width, 3)`` uint8 arrays.
+#: The render modes of :class:`MxtEnv` and :class:`MxtVectorEnv`: frames as
+#: ``(height, width, 3)`` uint8 arrays (a tuple of them, one per world, for the vector env).
 RENDER_MODES = ["rgb_array"]
-
-VEC_RENDER_ERROR = (
-    "MxtVectorEnv does not render (render_mode={mode!r}): draw single environments with "
-    "mxt.gym.make(name, render_mode='rgb_array') or mxt.render(name, ...)"
-)
 
 
 def _check_render_mode(render_mode: str | None) -> None:
@@ -158,9 +154,11 @@ class MxtVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         episode_length: int | None = None,
         action: str = "ctrl",
         render_mode: str | None = None,
+        render_width: int = 320,
+        render_height: int = 240,
+        camera: str = "track",
     ) -> None:
-        if render_mode is not None:
-            raise NotImplementedError(VEC_RENDER_ERROR.format(mode=render_mode))
+        _check_render_mode(render_mode)
         if action not in ("ctrl", "rows"):
             raise ValueError(f"action={action!r}: use 'ctrl' (ctrl order, padded) or 'rows' (one value per observation row)")
         self._venv = _mxt.VecEnv(list(names), obs, history, seed, sim, gpu_runtime, num_threads, episode_length)
@@ -170,13 +168,14 @@ class MxtVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.sim = v.sim
         self.env_infos: list[_mxt.EnvInfo] = v.infos
         self.action_dims: list[int] = v.action_dims
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._render_args = (int(render_width), int(render_height), camera)
         self._rows_mode = action == "rows"
         self.row_mask, self.action_row_mask, self.ctrl_mask = v.masks()
         for m in (self.row_mask, self.action_row_mask, self.ctrl_mask):
             m.flags.writeable = False
         dt = self.env_infos[0].control_dt
-        self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": [], "render_fps": 1.0 / dt}
+        self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": list(RENDER_MODES), "render_fps": 1.0 / dt}
         n, rows, cols = v.num_envs, v.rows, v.cols
         self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(rows, cols), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n, rows, cols), dtype=np.float32)
@@ -263,8 +262,16 @@ class MxtVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         """Every divergence so far (world, model, time, field)."""
         return self._venv.warnings
 
-    def render(self) -> None:
-        raise NotImplementedError(VEC_RENDER_ERROR.format(mode="rgb_array"))
+    def render(self) -> tuple[np.ndarray, ...] | None:  # type: ignore[override]
+        """Every world's current state as ``(height, width, 3)`` uint8 frames, in
+        world order, as :meth:`MxtEnv.render` draws one (``render_mode="rgb_array"``);
+        None, with a warning, without a render mode (as ``SyncVectorEnv.render``
+        returns its environments' frames)."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("MxtVectorEnv: render() without a render mode; make it with render_mode='rgb_array'")
+            return None
+        width, height, camera = self._render_args
+        return tuple(self._venv.render(width, height, camera))
 
     def close_extras(self, **kwargs: Any) -> None:
         self._venv = None  # type: ignore[assignment]
@@ -306,6 +313,9 @@ def make_vec(
     episode_length: int | None = None,
     action: str = "ctrl",
     render_mode: str | None = None,
+    render_width: int = 320,
+    render_height: int = 240,
+    camera: str = "track",
 ) -> MxtVectorEnv:
     """A ``gymnasium.vector.VectorEnv`` of ``num_envs`` worlds (default: one
     per name) assigned round-robin over the environments of
@@ -314,7 +324,9 @@ def make_vec(
 
     ``sim="gpu"`` steps the worlds on mxt-gpu (f32; ``gpu_runtime`` "wgpu"
     or "cuda"); without a device it raises :class:`mxt.NoDeviceError`.
-    ``num_threads`` sizes the CPU thread pool (default: every core)."""
+    ``num_threads`` sizes the CPU thread pool (default: every core).
+    ``render_mode="rgb_array"`` makes :meth:`MxtVectorEnv.render` return one
+    frame per world."""
     names = resolve_names(names_or_division)
     n = len(names) if num_envs is None else int(num_envs)
     if n < 1:
@@ -331,4 +343,7 @@ def make_vec(
         episode_length=episode_length,
         action=action,
         render_mode=render_mode,
+        render_width=render_width,
+        render_height=render_height,
+        camera=camera,
     )

@@ -11,14 +11,16 @@ use mxt_sim::physics::Physics;
 use mxt_sim::{CpuPhysics, Model};
 use mxt_unimal::EnvResolver;
 use numpy::{PyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyIndexError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::MutexExt;
 
 use crate::render::{options as render_options, EnvRenderer};
 use crate::sim::PyModel;
 use crate::util::{copy1, copy_nd, flat_exact, guard, mxt_err, NoDeviceError, OrRaise};
-use mxt_render::Appearance;
+use mxt_render::env::goal_markers;
+use mxt_render::{Appearance, View};
+use mxt_sim::physics::Field;
 
 /// The observation config a short name stands for: `mtg_v2` and `mtg_v1`
 /// are the paper's default layouts (`mtg_v2_base_m`, `mtg_v1_base_m`); any
@@ -296,6 +298,8 @@ struct VecInner {
     batch: BatchObs,
     pool: Option<rayon::ThreadPool>,
     actions: Vec<Vec<f64>>,
+    /// One renderer per distinct environment (`PyVecEnv::kinds`), opened at its first frame.
+    renderers: Vec<EnvRenderer>,
 }
 
 impl VecInner {
@@ -329,6 +333,8 @@ pub struct PyVecEnv {
     #[pyo3(get)]
     sim: String,
     dims: Vec<usize>,
+    /// Per world, the index of its environment among the distinct ones.
+    kinds: Vec<usize>,
 }
 
 /// What one vector step hands to Python: obs, rewards, terminated,
@@ -410,18 +416,22 @@ impl PyVecEnv {
             let cfg = env_config(obs, history);
             // Each distinct environment is built once; its worlds share the task's model.
             let mut built: Vec<(String, EnvTask)> = Vec::new();
+            let mut looks = Vec::new();
+            let mut kinds = Vec::with_capacity(names.len());
             let mut tasks = Vec::with_capacity(names.len());
             for n in &names {
-                let task = match built.iter().find(|(b, _)| b == n) {
-                    Some((_, t)) => t.clone(),
+                let kind = match built.iter().position(|(b, _)| b == n) {
+                    Some(k) => k,
                     None => {
                         let scene = resolver.scene(n).or_raise()?;
                         let t = EnvTask::new(&scene, &cfg).with_context(|| format!("building environment {n}")).or_raise()?;
-                        built.push((n.clone(), t.clone()));
-                        t
+                        built.push((n.clone(), t));
+                        looks.push(Appearance::of_scene(&scene));
+                        built.len() - 1
                     }
                 };
-                tasks.push(task);
+                kinds.push(kind);
+                tasks.push(built[kind].1.clone());
             }
             if let Some(len) = episode_length {
                 for t in &mut tasks {
@@ -439,8 +449,10 @@ impl PyVecEnv {
             let venv = venv.or_raise()?;
             let (num_envs, rows, cols) = (venv.len(), venv.rows(), venv.width());
             let max_action_dim = dims.iter().copied().max().unwrap_or(0);
-            let inner = VecInner { venv, batch: BatchObs::default(), pool, actions: dims.iter().map(|&d| vec![0.0; d]).collect() };
-            Ok(PyVecEnv { inner: Mutex::new(inner), infos, num_envs, rows, cols, max_action_dim, sim: label, dims })
+            let renderers = looks.into_iter().map(EnvRenderer::new).collect();
+            let actions = dims.iter().map(|&d| vec![0.0; d]).collect();
+            let inner = VecInner { venv, batch: BatchObs::default(), pool, actions, renderers };
+            Ok(PyVecEnv { inner: Mutex::new(inner), infos, num_envs, rows, cols, max_action_dim, sim: label, dims, kinds })
         })
     }
 
@@ -531,6 +543,52 @@ impl PyVecEnv {
             act[i * a..i * a + info.action_dim].fill(true);
         }
         Ok((copy_nd(py, &row, &[n, r])?, copy_nd(py, &act_row, &[n, r])?, copy_nd(py, &act, &[n, a])?))
+    }
+
+    /// The current state of worlds `worlds` (default: every world, in
+    /// order) drawn as `Env.render` draws one environment: a list of
+    /// `(height, width, 3)` uint8 frames. Raises `mxt.NoDeviceError` without
+    /// a Vulkan device and `IndexError` for a world that does not exist.
+    #[pyo3(signature = (width=320, height=240, camera="track", distance=None, azimuth=135.0, elevation=-25.0, worlds=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        width: u32,
+        height: u32,
+        camera: &str,
+        distance: Option<f64>,
+        azimuth: f64,
+        elevation: f64,
+        worlds: Option<Vec<usize>>,
+    ) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        guard(|| {
+            let opts = render_options(width, height, camera, distance, azimuth, elevation)?;
+            let worlds = worlds.unwrap_or_else(|| (0..self.num_envs).collect());
+            if let Some(&w) = worlds.iter().find(|&&w| w >= self.num_envs) {
+                return Err(PyIndexError::new_err(format!("world {w} does not exist (the batch has {})", self.num_envs)));
+            }
+            let mut inner = self.inner.lock_py_attached(py).map_err(|_| PyRuntimeError::new_err("VecEnv: poisoned by an earlier error"))?;
+            let inner = &mut *inner;
+            // The step ends with the kinematics of the new state, so the body frames are current.
+            let phys = inner.venv.physics();
+            let layout = phys.layout();
+            let mut xpos = vec![0.0; layout.len(Field::Xpos)];
+            let mut xquat = vec![0.0; layout.len(Field::Xquat)];
+            phys.read(Field::Xpos, &mut xpos).map_err(mxt_err)?;
+            phys.read(Field::Xquat, &mut xquat).map_err(mxt_err)?;
+            let mut frames = Vec::with_capacity(worlds.len());
+            for w in worlds {
+                // Body 0 (the world) is left out, as `View::of_bodies` takes it.
+                let pos: Vec<[f64; 3]> = xpos[layout.range(Field::Xpos, w)].chunks_exact(3).skip(1).map(|c| [c[0], c[1], c[2]]).collect();
+                let quat: Vec<[f64; 4]> =
+                    xquat[layout.range(Field::Xquat, w)].chunks_exact(4).skip(1).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+                let (model, task) = (phys.model(w), inner.venv.env(w));
+                let view = |track| Ok(View::of_bodies(model, &pos, &quat, track)?.with_markers(goal_markers(task)));
+                frames.push(inner.renderers[self.kinds[w]].frame_of(py, model, opts, view)?);
+            }
+            Ok(frames)
+        })
     }
 
     /// Every divergence so far, as messages naming world, model, time and field.

@@ -4,7 +4,8 @@
 
 use mxt_env::{episode_seed, Env};
 use mxt_render::env::{run_clip, Clip};
-use mxt_render::{Appearance, Camera, CameraMode, Options, RenderError, Renderer};
+use mxt_render::{Appearance, Camera, CameraMode, Options, RenderError, Renderer, View};
+use mxt_sim::Model;
 use mxt_unimal::EnvResolver;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -52,14 +53,26 @@ impl EnvRenderer {
 
     /// One frame of `env`'s current state, `(height, width, 3)` uint8.
     pub fn frame<'py>(&mut self, py: Python<'py>, env: &Env, opts: Options) -> PyResult<Bound<'py, PyAny>> {
+        self.frame_of(py, env.model(), opts, |track| Ok(mxt_render::env::view(env, track)))
+    }
+
+    /// One frame of a world of `model`, its view built by `view` from the
+    /// body the camera tracks.
+    pub fn frame_of<'py>(
+        &mut self,
+        py: Python<'py>,
+        model: &Model,
+        opts: Options,
+        view: impl FnOnce(usize) -> Result<View, RenderError>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         if self.current.as_ref().is_none_or(|(o, _)| *o != opts) {
             self.current = None;
-            let r = py.detach(|| Renderer::new(env.model(), &self.appearance, &opts)).map_err(render_err)?;
+            let r = py.detach(|| Renderer::new(model, &self.appearance, &opts)).map_err(render_err)?;
             self.current = Some((opts, r));
         }
         let Some((_, r)) = self.current.as_mut() else { return Err(mxt_err(anyhow::anyhow!("no renderer"))) };
-        let track = r.track_body();
-        let img = py.detach(|| r.render(&mxt_render::env::view(env, track))).map_err(render_err)?;
+        let view = view(r.track_body()).map_err(render_err)?;
+        let img = py.detach(|| r.render(&view)).map_err(render_err)?;
         copy_nd(py, &img.rgb, &[img.height as usize, img.width as usize, 3])
     }
 }

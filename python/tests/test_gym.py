@@ -66,8 +66,8 @@ def test_bad_input_raises():
         env.step(np.array([0, np.nan, 0, 0, 0, 0, 0, 0]))
     with pytest.raises(ValueError, match="render_mode='human'"):
         mxt.gym.make("ant_reach_4", render_mode="human")
-    with pytest.raises(NotImplementedError, match="does not render"):
-        mxt.gym.make_vec("ant_reach_4", 2, render_mode="rgb_array")
+    with pytest.raises(ValueError, match="render_mode='human'"):
+        mxt.gym.make_vec("ant_reach_4", 2, render_mode="human")
 
 
 MIXED = ["ant_reach_4", "claw_push_3", "centipede_touch_4", "worm_push_4", UNIMAL_ENV]
