@@ -167,6 +167,19 @@ fn bench_gpu_prints_rows_refusals_and_peer_failures() {
     let lines: Vec<&str> = out.lines().filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()) && l.contains(" + ")).collect();
     assert_eq!(lines.len(), 12, "{out}");
     assert!(lines.iter().all(|l| !l.contains(" n/a ")), "{out}");
+    // `--mixed-only`: the division's mixed batch alone, each size's progress on stderr.
+    let run = mxt()
+        .args(["bench", "gpu", "--division", "code_ant_reach_zs_5_train", "--mixed-only", "--worlds", "8", "--steps", "2"])
+        .output()
+        .expect("mxt runs");
+    let err = String::from_utf8_lossy(&run.stderr).to_string();
+    let out = String::from_utf8_lossy(&ok(run, "mxt bench gpu --mixed-only").stdout).to_string();
+    let lines: Vec<&str> = out.lines().filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()) && l.contains(" + ")).collect();
+    assert_eq!(lines.len(), 1, "{out}");
+    assert!(out.contains("mixed batch of 4 environments"), "{out}");
+    assert!(err.contains("measured code_ant_reach_zs_5_train x 8: gpu "), "{err}");
+    let run = mxt().args(["bench", "gpu", "--envs", "ant_reach_4", "--mixed-only"]).output().expect("mxt runs");
+    assert!(!run.status.success() && String::from_utf8_lossy(&run.stderr).contains("--division"));
 
     // The peers: MJX (JAX on the CPU in the oracle venv) measures, MuJoCo
     // Warp (not installed there) is an error in the rows, not the end of the run.
