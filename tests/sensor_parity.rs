@@ -20,11 +20,9 @@
 
 mod common;
 
-use std::collections::BTreeMap;
-
-use common::Oracle;
+use common::{Oracle, Worst};
 use mxt_compiler::mjcf::{read_mjcf_str, write_mjcf};
-use mxt_oracle::parity::{compare_model, compare_sensors, random_state, rel_err, Row};
+use mxt_oracle::parity::{compare_model, compare_sensors, random_state, rel_err};
 use mxt_oracle::randgen::{random_contact_mjcf_opts, random_mjcf_with, GenOptions};
 use mxt_sim::rng::Rng;
 use mxt_sim::{Data, Model};
@@ -153,40 +151,6 @@ const HAND: &str = r#"
   </keyframe>
 </mujoco>
 "#;
-
-/// Worst error per (stage, field) over several checks.
-#[derive(Default)]
-struct Worst {
-    rows: BTreeMap<(&'static str, &'static str), (f64, String)>,
-}
-
-impl Worst {
-    fn add(&mut self, rows: &[Row], what: &str) {
-        for r in rows {
-            let e = self.rows.entry((r.stage, r.field)).or_insert((0.0, String::new()));
-            if r.max_rel_err > e.0 || r.max_rel_err.is_nan() {
-                *e = (r.max_rel_err, what.to_string());
-            }
-        }
-    }
-
-    fn get(&self, stage: &str, field: &str) -> Option<f64> {
-        self.rows.iter().find(|((s, f), _)| *s == stage && *f == field).map(|(_, (e, _))| *e)
-    }
-
-    /// Prints the table and fails on any row above `tol`.
-    fn check(&self, title: &str, tol: f64) {
-        println!("{title}: stage | field | max rel err | worst case");
-        let mut bad = Vec::new();
-        for ((stage, field), (e, what)) in &self.rows {
-            println!("  {stage:<20} | {field:<18} | {e:9.2e} | {what}");
-            if e.is_nan() || *e > tol {
-                bad.push(format!("{stage}/{field}: {e:.3e} ({what})"));
-            }
-        }
-        assert!(bad.is_empty(), "{title}: fields above {tol:e}:\n  {}", bad.join("\n  "));
-    }
-}
 
 /// The hand-written model with `flags` (e.g. `contact="disable"`) added to `<option>`.
 fn hand(flags: &str) -> String {

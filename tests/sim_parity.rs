@@ -5,13 +5,12 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use common::Oracle;
+use common::{Oracle, Worst};
 use mxt_compiler::mjcf::{read_mjcf_str, write_mjcf};
 use mxt_compiler::scene::{Actuator, BiasType, Body, GainType, Geom, GeomType, Integrator, Joint, JointType, Scene};
-use mxt_oracle::parity::{compare_model, compare_sensors, compare_stages, compare_trajectory, random_state, Row};
+use mxt_oracle::parity::{compare_model, compare_sensors, compare_stages, compare_trajectory, random_state};
 use mxt_oracle::randgen::{random_mjcf_with, GenOptions};
 use mxt_sim::rng::Rng;
 use mxt_sim::{Data, Model};
@@ -23,36 +22,6 @@ const TRAJ_TOL: f64 = 1e-6;
 
 /// A model loaded in the test oracle, as the parity harness's reference.
 type OracleRef<'a> = mxt_oracle::client::Loaded<'a>;
-
-/// Worst error per (stage, field) over several checks.
-#[derive(Default)]
-struct Worst {
-    rows: BTreeMap<(&'static str, &'static str), (f64, String)>,
-}
-
-impl Worst {
-    fn add(&mut self, rows: &[Row], what: &str) {
-        for r in rows {
-            let e = self.rows.entry((r.stage, r.field)).or_insert((0.0, String::new()));
-            if r.max_rel_err > e.0 || r.max_rel_err.is_nan() {
-                *e = (r.max_rel_err, what.to_string());
-            }
-        }
-    }
-
-    /// Prints the table and fails on any row above `tol`.
-    fn check(&self, title: &str, tol: f64) {
-        println!("{title}: stage | field | max rel err | worst case");
-        let mut bad = Vec::new();
-        for ((stage, field), (e, what)) in &self.rows {
-            println!("  {stage:<16} | {field:<18} | {e:9.2e} | {what}");
-            if e.is_nan() || *e > tol {
-                bad.push(format!("{stage}/{field}: {e:.3e} ({what})"));
-            }
-        }
-        assert!(bad.is_empty(), "{title}: fields above {tol:e}:\n  {}", bad.join("\n  "));
-    }
-}
 
 /// Loads `xml` in both simulators and compares the stages on `states` random states.
 fn check_model(o: &mut Oracle, xml: &str, what: &str, states: usize, seed: u64, worst: &mut Worst) {

@@ -60,3 +60,37 @@ pub fn package_dir(module: &str) -> std::path::PathBuf {
     assert!(out.status.success(), "{module} is not installed in the oracle venv: {}", String::from_utf8_lossy(&out.stderr));
     std::path::PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
 }
+
+/// Worst error per (stage, field) over several checks.
+#[derive(Default)]
+pub struct Worst {
+    pub rows: std::collections::BTreeMap<(&'static str, &'static str), (f64, String)>,
+}
+
+impl Worst {
+    pub fn add(&mut self, rows: &[mxt_oracle::parity::Row], what: &str) {
+        for r in rows {
+            let e = self.rows.entry((r.stage, r.field)).or_insert((0.0, String::new()));
+            if r.max_rel_err > e.0 || r.max_rel_err.is_nan() {
+                *e = (r.max_rel_err, what.to_string());
+            }
+        }
+    }
+
+    pub fn get(&self, stage: &str, field: &str) -> Option<f64> {
+        self.rows.iter().find(|((s, f), _)| *s == stage && *f == field).map(|(_, (e, _))| *e)
+    }
+
+    /// Prints the table and fails on any row above `tol`.
+    pub fn check(&self, title: &str, tol: f64) {
+        println!("{title}: stage | field | max rel err | worst case");
+        let mut bad = Vec::new();
+        for ((stage, field), (e, what)) in &self.rows {
+            println!("  {stage:<20} | {field:<18} | {e:9.2e} | {what}");
+            if e.is_nan() || *e > tol {
+                bad.push(format!("{stage}/{field}: {e:.3e} ({what})"));
+            }
+        }
+        assert!(bad.is_empty(), "{title}: fields above {tol:e}:\n  {}", bad.join("\n  "));
+    }
+}
